@@ -1,0 +1,244 @@
+"""Soil and wheel parameters (frozen, SI units, validated on creation) and their presets.
+
+Every preset names its source on the line above it. Conventions:
+
+* angles inside the code are radians; presets are written with ``np.radians`` where the
+  source gives degrees;
+* ``c`` is a stress in [Pa] (the seed's Table I says 0.80 kPa);
+* ``rho`` is a *density* [kg/m^3]; the bulldozing term uses the unit weight
+  gamma = rho * g [N/m^3] (the seed writes "soil density"; using rho alone drops F_s by
+  about a third, see ``docs/wheel-model.md`` of the shared folder);
+* the wheel–soil interaction constants a0, a1 (angle of maximum stress, theta_m =
+  (a0 + a1 s) theta_f), lam (rear/front sinkage ratio) and the shear-deformation moduli
+  live with the soil, because they are identified together with it;
+* shear-deformation moduli are linear in |beta| [rad] (JFR 2007):
+  k_x = k_x0 + k_x1 |beta|,  k_y = k_y0 + k_y1 |beta|;
+* slip-sinkage (Ding et al. 2011 form, here in |s|): n(s) = n + n1 |s|.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields, replace
+
+from .errors import ParameterError, UnknownNameError
+
+
+def _check(cond: bool, field: str, value, valid: str, context: str) -> None:
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        raise ParameterError(field, value, "a finite number; " + valid, context)
+    if not cond:
+        raise ParameterError(field, value, valid, context)
+
+
+@dataclass(frozen=True)
+class SoilParameters:
+    """Bekker / Mohr–Coulomb / Janosi–Hanamoto soil parameters plus the wheel–soil
+    interaction constants of the seed's contact model (eqs. 5–18).
+
+    Attributes (all SI):
+        c: cohesion [Pa].
+        phi: internal friction angle [rad], in (0, pi/2).
+        k_c: cohesive modulus of deformation [N/m^(n+1)] (may be negative as a fit artefact,
+            k_c / b + k_phi must stay positive for the wheel it is used with).
+        k_phi: frictional modulus of deformation [N/m^(n+2)], > 0.
+        n: sinkage exponent [-], > 0.
+        rho: bulk density [kg/m^3], > 0.
+        g: gravity for the unit weight gamma = rho g [m/s^2] (Earth: the test beds are on Earth).
+        k_x0, k_x1: longitudinal shear-deformation modulus k_x = k_x0 + k_x1 |beta| [m, m/rad].
+        k_y0, k_y1: lateral shear-deformation modulus k_y = k_y0 + k_y1 |beta| [m, m/rad].
+        a0, a1: angle of maximum stress theta_m = (a0 + a1 s) theta_f [-].
+        lam: rear/front sinkage ratio lambda, theta_r = -acos(1 - lam h / r) [-], in [0, 1].
+        n1: slip-sinkage coefficient, n(s) = n + n1 |s| [-].
+        bulldozing_scale: multiplier of the Hegedus bulldozing force F_s [-] (1 = as published).
+        name, source: provenance.
+    """
+
+    c: float
+    phi: float
+    k_c: float
+    k_phi: float
+    n: float
+    rho: float
+    k_x0: float
+    k_y0: float
+    k_x1: float = 0.0
+    k_y1: float = 0.0
+    a0: float = 0.40
+    a1: float = 0.15
+    lam: float = 0.9
+    n1: float = 0.0
+    bulldozing_scale: float = 1.0
+    g: float = 9.81
+    name: str = "custom"
+    source: str = ""
+
+    def __post_init__(self):
+        ctx = f"SoilParameters({self.name})"
+        _check(self.c >= 0.0, "c", self.c, "c >= 0 [Pa]", ctx)
+        _check(0.0 < self.phi < math.pi / 2, "phi", self.phi, "0 < phi < pi/2 [rad] (0° to 90° exclusive)", ctx)
+        _check(True, "k_c", self.k_c, "any [N/m^(n+1)]", ctx)
+        _check(self.k_phi > 0.0, "k_phi", self.k_phi, "k_phi > 0 [N/m^(n+2)]", ctx)
+        _check(0.0 < self.n <= 5.0, "n", self.n, "0 < n <= 5", ctx)
+        _check(self.rho > 0.0, "rho", self.rho, "rho > 0 [kg/m^3]", ctx)
+        _check(self.g > 0.0, "g", self.g, "g > 0 [m/s^2]", ctx)
+        _check(self.k_x0 > 0.0, "k_x0", self.k_x0, "k_x0 > 0 [m]", ctx)
+        _check(self.k_y0 > 0.0, "k_y0", self.k_y0, "k_y0 > 0 [m]", ctx)
+        _check(self.k_x0 + min(self.k_x1, 0.0) * math.pi / 2 > 0.0, "k_x1", self.k_x1,
+               "k_x0 + k_x1 * pi/2 > 0 (k_x positive for every |beta| <= 90°)", ctx)
+        _check(self.k_y0 + min(self.k_y1, 0.0) * math.pi / 2 > 0.0, "k_y1", self.k_y1,
+               "k_y0 + k_y1 * pi/2 > 0 (k_y positive for every |beta| <= 90°)", ctx)
+        _check(0.0 <= self.a0 <= 1.0, "a0", self.a0, "0 <= a0 <= 1", ctx)
+        _check(self.a0 - abs(self.a1) >= 0.0 and self.a0 + abs(self.a1) <= 1.0, "a1", self.a1,
+               f"|a1| <= min(a0, 1 - a0) = {min(self.a0, 1 - self.a0):.3g} (theta_m inside [0, theta_f] for s in [-1, 1])", ctx)
+        _check(0.0 <= self.lam <= 1.0, "lam", self.lam, "0 <= lam <= 1", ctx)
+        _check(self.n - abs(self.n1) > 0.0 and self.n + abs(self.n1) <= 5.0, "n1", self.n1,
+               f"|n1| < n = {self.n} (n(s) = n + n1 |s| stays in (0, 5])", ctx)
+        _check(self.bulldozing_scale >= 0.0, "bulldozing_scale", self.bulldozing_scale, ">= 0", ctx)
+
+    @property
+    def unit_weight(self) -> float:
+        """gamma = rho g [N/m^3], the weight density used in the bulldozing term (eq. 14)."""
+        return self.rho * self.g
+
+    def replace(self, **changes) -> "SoilParameters":
+        """A copy with some fields changed (validated again)."""
+        return replace(self, **changes)
+
+    @classmethod
+    def field_names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls) if f.name not in ("name", "source"))
+
+
+@dataclass(frozen=True)
+class WheelParameters:
+    """Rigid wheel geometry.
+
+    Attributes:
+        radius: rim radius r [m], > 0.
+        width: width b [m], > 0.
+        grouser_height: lug height h_g [m], >= 0 (0: smooth wheel).
+        grouser_count: number of lugs [-] (informational; the shearing-radius model uses h_g).
+        grouser_shear_factor: lambda_s of the shearing radius r_s = r + lambda_s h_g [-], in [0, 1].
+    """
+
+    radius: float
+    width: float
+    grouser_height: float = 0.0
+    grouser_count: int = 0
+    grouser_shear_factor: float = 1.0
+    name: str = "wheel"
+
+    def __post_init__(self):
+        ctx = f"WheelParameters({self.name})"
+        _check(self.radius > 0.0, "radius", self.radius, "radius > 0 [m]", ctx)
+        _check(self.width > 0.0, "width", self.width, "width > 0 [m]", ctx)
+        _check(0.0 <= self.grouser_height < self.radius, "grouser_height", self.grouser_height,
+               f"0 <= grouser_height < radius = {self.radius} [m]", ctx)
+        if not isinstance(self.grouser_count, int) or self.grouser_count < 0:
+            raise ParameterError("grouser_count", self.grouser_count, "an integer >= 0", ctx)
+        _check(0.0 <= self.grouser_shear_factor <= 1.0, "grouser_shear_factor",
+               self.grouser_shear_factor, "0 <= lambda_s <= 1", ctx)
+
+    def replace(self, **changes) -> "WheelParameters":
+        return replace(self, **changes)
+
+
+def check_pair(soil: SoilParameters, wheel: WheelParameters) -> None:
+    """Raise if this soil cannot be used with this wheel (Bekker modulus k_c/b + k_phi <= 0)."""
+    k_eff = soil.k_c / wheel.width + soil.k_phi
+    if not k_eff > 0.0:
+        raise ParameterError("k_c", soil.k_c,
+                             f"k_c / b + k_phi > 0 for b = {wheel.width} m (k_c > {-soil.k_phi * wheel.width:.4g})",
+                             f"SoilParameters({soil.name}) with WheelParameters({wheel.name})")
+
+
+_D = math.radians
+
+# Interaction constants a0, a1, lam taken from the JFR 2007 journal set wherever a source
+# gives only the soil (documented per preset).
+_SOIL_PRESETS: dict[str, SoilParameters] = {}
+
+
+def _add(p: SoilParameters) -> None:
+    _SOIL_PRESETS[p.name] = p
+
+
+# Seed paper (IROS 2005), Table I: c, phi, k_c, k_phi, n; constant k_x in 0.014–0.023 m and
+# k_y in 0.016–0.022 m: we take the midpoints 0.0185 m and 0.019 m. Table I gives no rho,
+# a0, a1, lam: taken from the journal version (JFR 2007): rho = 1600, a0 = 0.40,
+# a1 = 0.15, lam = 0.9.
+_add(SoilParameters(c=800.0, phi=_D(37.2), k_c=1.37e3, k_phi=8.14e5, n=1.0, rho=1600.0,
+                    k_x0=0.0185, k_y0=0.019, a0=0.40, a1=0.15, lam=0.9,
+                    name="seed-table1", source="Seed paper Table I (IROS 2005); rho, a0, a1, lam from JFR 2007"))
+# Ishigami, Miwa, Nagatani, Yoshida, "Terramechanics-based model for steering maneuver of
+# planetary exploration rovers on loose soil", J. Field Robotics 24(3), 2007: lunar regolith
+# simulant; k_x = 0.043 beta + 0.036, k_y = 0.020 beta + 0.013 (beta in rad).
+_add(SoilParameters(c=800.0, phi=_D(37.2), k_c=1.37e3, k_phi=8.14e5, n=1.0, rho=1600.0,
+                    k_x0=0.036, k_x1=0.043, k_y0=0.013, k_y1=0.020, a0=0.40, a1=0.15, lam=0.9,
+                    name="jfr2007", source="Ishigami et al., J. Field Robotics 24(3), 2007"))
+# CMU 3d-terramechanics (robomechanics/3d-terramechanics, set_soil_params.m case
+# 'K10_mini_smooth', MIT): sigma = k (r(cos th - cos th_f))^N with k = 8000 kN/m^(N+2),
+# N = n0 = 1.46, c = 1.0 kPa, K = 0.021 m (hand-tuned model values), bulk density
+# 1330 kg/m^3. Friction angle: the angle of repose 29° is used (no shear test published).
+_add(SoilParameters(c=1000.0, phi=_D(29.0), k_c=0.0, k_phi=8.0e6, n=1.46, rho=1330.0,
+                    k_x0=0.021, k_y0=0.021, a0=0.40, a1=0.15, lam=0.9,
+                    name="cmu-sand", source="robomechanics/3d-terramechanics set_soil_params.m (K10_mini_smooth); phi = angle of repose; a0, a1, lam from JFR 2007"))
+
+# Literature simulants (catalogue values as compiled in roverdevkit's soil_simulants.csv,
+# Autonomous-Mission-Systems-Lab/roverdevkit, MIT; each row's own citation below). They give
+# no shear modulus: K = 0.018 m isotropic (roverdevkit's choice; Ding 2011: 0.011 m) and
+# a0, a1, lam from JFR 2007.
+_SIMULANTS = [
+    # Kanamori et al. 1998
+    ("FJS-1", 1.0, 1370.0, 820000.0, 200.0, 38.0, 1500.0, 0.018, "Kanamori et al. 1998"),
+    # Zeng et al. 2010, J Aerospace Engineering
+    ("JSC-1A", 1.0, 1400.0, 820000.0, 1000.0, 45.0, 1600.0, 0.018, "Zeng et al. 2010, J Aerospace Engineering"),
+    # Oravec et al. 2010, J Terramechanics
+    ("GRC-1", 0.8, 700.0, 505000.0, 250.0, 38.0, 1620.0, 0.018, "Oravec et al. 2010, J Terramechanics"),
+    # He et al. 2013, J Aerospace Engineering
+    ("GRC-3", 0.9, 1000.0, 700000.0, 400.0, 42.0, 1700.0, 0.018, "He et al. 2013, J Aerospace Engineering"),
+    # Heiken et al. 1991, Lunar Sourcebook ch. 9 (nominal)
+    ("Apollo_regolith_nominal", 1.0, 1400.0, 820000.0, 170.0, 46.0, 1660.0, 0.018, "Heiken et al. 1991 (Lunar Sourcebook ch. 9)"),
+    # Heiken et al. 1991, bounds (loose)
+    ("Apollo_regolith_loose", 1.0, 500.0, 400000.0, 100.0, 30.0, 1400.0, 0.018, "Heiken et al. 1991, bounds"),
+    # Heiken et al. 1991, bounds (dense)
+    ("Apollo_regolith_dense", 1.2, 2000.0, 1200000.0, 500.0, 50.0, 1900.0, 0.018, "Heiken et al. 1991, bounds"),
+    # Ding et al. 2011, J. Terramechanics 48(1):27-45, Table 2 (K 9.7–13.1 mm: 0.011 m)
+    ("Ding2011_planetary_simulant", 1.10, 15600.0, 2407400.0, 250.0, 31.9, 1605.0, 0.011, "Ding et al. 2011, J. Terramechanics 48(1):27-45, Table 2"),
+    # Wang & Han 2016 (c, phi); Lim et al. 2021 bevameter fit (n, k_c < 0 fit artefact, k_phi)
+    ("KLS-1", 1.2594, -44055.4, 3581810.6, 1716.0, 40.6, 1600.0, 0.018, "Wang & Han 2016 (c, phi); Lim et al. 2021 (n, k_c, k_phi)"),
+    # Hurrell et al. 2025 Table 2 (c, phi), n/k_c/k_phi proxied from catalogue FJS-1
+    ("Hurrell2025_FJS1", 1.0, 1370.0, 820000.0, 2400.0, 38.0, 1740.0, 0.018, "Hurrell et al. 2025 Table 2; n, k_c, k_phi from FJS-1"),
+]
+for _name, _n, _kc, _kphi, _c, _phi, _rho, _K, _src in _SIMULANTS:
+    _add(SoilParameters(c=_c, phi=_D(_phi), k_c=_kc, k_phi=_kphi, n=_n, rho=_rho,
+                        k_x0=_K, k_y0=_K, a0=0.40, a1=0.15, lam=0.9, name=_name,
+                        source=_src + "; via roverdevkit soil_simulants.csv; K, a0, a1, lam assumed"))
+
+SIMULANT_NAMES = tuple(s[0] for s in _SIMULANTS)
+
+_WHEEL_PRESETS = {
+    # Seed test bed wheel: diameter 0.18 m, width 0.11 m (seed section IV; JFR 2007).
+    "seed": WheelParameters(radius=0.09, width=0.11, name="seed"),
+    # CMU K10-mini smooth wheel (robomechanics/3d-terramechanics set_rover_params.m).
+    "cmu-k10-smooth": WheelParameters(radius=0.058, width=0.050, name="cmu-k10-smooth"),
+}
+
+
+def soil_preset(name: str) -> SoilParameters:
+    """The soil preset called ``name`` (see :func:`soil_preset_names`)."""
+    try:
+        return _SOIL_PRESETS[name]
+    except KeyError:
+        raise UnknownNameError("soil preset", name, _SOIL_PRESETS) from None
+
+
+def soil_preset_names() -> tuple[str, ...]:
+    return tuple(_SOIL_PRESETS)
+
+
+def wheel_preset(name: str) -> WheelParameters:
+    try:
+        return _WHEEL_PRESETS[name]
+    except KeyError:
+        raise UnknownNameError("wheel preset", name, _WHEEL_PRESETS) from None

@@ -1,0 +1,96 @@
+"""The result of a rollout: a documented dataclass of arrays, savable as NPZ and CSV.
+
+Shapes (N samples, nq/nv the Pinocchio model sizes, W wheels):
+
+| field          | shape        | unit                 | meaning |
+|----------------|--------------|----------------------|---------|
+| t              | (N,)         | s                    | sample times |
+| q              | (N, nq)      | m, quaternion, rad   | Pinocchio configuration (free-flyer first: x y z qx qy qz qw) |
+| v              | (N, nv)      | m/s, rad/s           | Pinocchio velocity (base linear, angular in the base frame, joints) |
+| slip           | (N, W)       | -                    | slip ratio s in [-1, 1] (eq. 3) |
+| slip_angle     | (N, W)       | rad                  | slip angle beta (eq. 4) |
+| sinkage        | (N, W)       | m                    | wheel sinkage h (<= 0: off the ground) |
+| wrench         | (N, W, 6)    | N, N m               | soil wrench on each wheel, world frame, about the wheel centre: (Fx Fy Fz Mx My Mz) |
+| wheel_center   | (N, W, 3)    | m                    | wheel centre positions, world frame |
+"""
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass
+class Trajectory:
+    t: np.ndarray
+    q: np.ndarray
+    v: np.ndarray
+    wheel_names: tuple[str, ...]
+    slip: np.ndarray
+    slip_angle: np.ndarray
+    sinkage: np.ndarray
+    wrench: np.ndarray
+    wheel_center: np.ndarray
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def n_samples(self) -> int:
+        return int(self.t.shape[0])
+
+    def base_pose_planar(self) -> np.ndarray:
+        """(N, 3) array of x [m], y [m], yaw [rad] of the base (yaw unwrapped)."""
+        x, y = self.q[:, 0], self.q[:, 1]
+        qx, qy, qz, qw = self.q[:, 3], self.q[:, 4], self.q[:, 5], self.q[:, 6]
+        yaw = np.unwrap(np.arctan2(2.0 * (qw * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz)))
+        return np.column_stack([x, y, yaw])
+
+    def save_npz(self, path) -> Path:
+        """Write all arrays and the metadata (as JSON) to one .npz file, atomically."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp.npz")
+        np.savez_compressed(
+            tmp, t=self.t, q=self.q, v=self.v, wheel_names=np.array(self.wheel_names),
+            slip=self.slip, slip_angle=self.slip_angle, sinkage=self.sinkage,
+            wrench=self.wrench, wheel_center=self.wheel_center,
+            meta=np.array(json.dumps(self.meta, default=str)),
+        )
+        tmp.replace(path)
+        return path
+
+    @classmethod
+    def load_npz(cls, path) -> "Trajectory":
+        with np.load(path, allow_pickle=False) as z:
+            return cls(
+                t=z["t"], q=z["q"], v=z["v"], wheel_names=tuple(str(s) for s in z["wheel_names"]),
+                slip=z["slip"], slip_angle=z["slip_angle"], sinkage=z["sinkage"],
+                wrench=z["wrench"], wheel_center=z["wheel_center"],
+                meta=json.loads(str(z["meta"])),
+            )
+
+    def save_csv(self, path) -> Path:
+        """One row per sample: t, planar pose, q, v, and per wheel slip, slip angle [deg],
+        sinkage and the 6 wrench components. Written atomically."""
+        path = Path(path)
+        tmp = path.with_name(path.name + ".tmp")
+        pose = self.base_pose_planar()
+        header = ["t_s", "x_m", "y_m", "yaw_rad"]
+        header += [f"q{i}" for i in range(self.q.shape[1])]
+        header += [f"v{i}" for i in range(self.v.shape[1])]
+        comps = ["Fx_N", "Fy_N", "Fz_N", "Mx_Nm", "My_Nm", "Mz_Nm"]
+        for w in self.wheel_names:
+            header += [f"{w}_slip", f"{w}_slip_angle_deg", f"{w}_sinkage_m"]
+            header += [f"{w}_{c}" for c in comps]
+        with open(tmp, "w", newline="") as fh:
+            wr = csv.writer(fh)
+            wr.writerow(header)
+            for k in range(self.n_samples):
+                row = [self.t[k], *pose[k], *self.q[k], *self.v[k]]
+                for i in range(len(self.wheel_names)):
+                    row += [self.slip[k, i], np.degrees(self.slip_angle[k, i]), self.sinkage[k, i]]
+                    row += list(self.wrench[k, i])
+                wr.writerow([f"{x:.10g}" for x in row])
+        tmp.replace(path)
+        return path
