@@ -1,0 +1,132 @@
+"""Where the runs execute: local worker processes (the default) or a Dask cluster.
+
+An engine takes the pending runs as ``(run_index, base, params)`` and yields one result
+record per run (see :func:`rover_dyn.sweep.runner.execute`) as each finishes, in any
+order. The records only travel back; the coordinator writes them. Nothing a worker
+holds decides a run's inputs: those are fixed by the spec before any run starts.
+
+* :func:`run_local`: a pool of ``workers`` processes (forkserver: each a fresh fork of a
+  clean process, not of the coordinator). A worker process that dies (segfault, OOM
+  kill) breaks the pool: it is restarted and the runs in flight are redone; a run in
+  flight at :data:`CRASH_LIMIT` crashes is recorded as failed (``WorkerCrash``).
+  ``workers=0`` runs everything in the coordinating process (for debugging).
+* :func:`run_dask`: a ``distributed.Client`` connected to a running ``dask scheduler``.
+  The scheduler re-runs the tasks of a worker that dies on the other workers; a task
+  that kills ``distributed.scheduler.allowed-failures`` + 1 workers is recorded as
+  failed (``KilledWorker``).
+"""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import multiprocessing
+import os
+from pathlib import Path
+
+from ..errors import RoverDynError
+from .runner import execute
+
+CRASH_LIMIT = 2
+
+
+def default_workers() -> int:
+    """The cores this process may use."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # pragma: no cover (not Linux)
+        return os.cpu_count() or 1
+
+
+def _crash_record(run_index: int, message: str) -> dict:
+    return {"run_index": run_index, "status": "failed", "error_type": "WorkerCrash",
+            "error_message": message, "worker": None}
+
+
+def run_local(runs, runner: str, options: dict, workers: int):
+    """Yield the result record of each of ``runs`` ((index, base, params) triples)."""
+    runs = list(runs)
+    if workers == 0:
+        for index, base, params in runs:
+            yield execute(runner, options, index, base, params)
+        return
+    ctx = multiprocessing.get_context("forkserver")
+    ctx.set_forkserver_preload(["rover_dyn.sweep.runner"])
+    pending = list(reversed(runs))   # pop() from the end keeps index order
+    crashes: dict[int, int] = {}
+    while pending:
+        pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+        in_flight: dict[cf.Future, tuple] = {}
+        broken = finished = False
+        try:
+            while pending or in_flight:
+                # Keep every worker busy plus one queued: few runs are in flight at a crash.
+                while pending and len(in_flight) < workers + 1:
+                    run = pending.pop()
+                    in_flight[pool.submit(execute, runner, options, *run)] = run
+                done, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
+                for fut in done:
+                    if isinstance(fut.exception(), cf.process.BrokenProcessPool):
+                        broken = True
+                        continue
+                    del in_flight[fut]
+                    yield fut.result()
+                if broken:
+                    break
+            finished = True
+        finally:
+            if finished or broken:
+                pool.shutdown(wait=True, cancel_futures=True)
+            else:  # interrupted (or the consumer stopped): do not leave runs computing
+                pool.shutdown(wait=False, cancel_futures=True)
+                for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                    proc.terminate()
+        if broken:
+            for fut, run in in_flight.items():
+                if fut.done() and fut.exception() is None:
+                    yield fut.result()  # finished before the pool broke
+                    continue
+                crashes[run[0]] = crashes.get(run[0], 0) + 1
+                if crashes[run[0]] >= CRASH_LIMIT:
+                    yield _crash_record(run[0], f"a worker process died while running this run "
+                                                f"({crashes[run[0]]} times)")
+                else:
+                    pending.append(run)
+
+
+def _scheduler_address(address: str) -> dict:
+    """Client arguments for ``--scheduler``: an address (tcp://host:port) or the path of
+    a scheduler file (``dask scheduler --scheduler-file``)."""
+    if address.endswith(".json") or Path(address).is_file():
+        return {"scheduler_file": address}
+    return {"address": address}
+
+
+def run_dask(runs, runner: str, options: dict, scheduler: str, tag: str):
+    """Yield the result record of each of ``runs`` computed on the Dask cluster whose
+    scheduler is at ``scheduler``. ``tag`` makes the task keys unique to the sweep."""
+    try:
+        from distributed import Client, as_completed
+        from distributed.scheduler import KilledWorker
+    except ImportError:
+        raise RoverDynError("--scheduler needs Dask distributed: pip install 'rover_dyn[dist]' "
+                            "(or pip install 'dask[distributed]')") from None
+    try:
+        client = Client(**_scheduler_address(scheduler), timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise RoverDynError(f"cannot reach the Dask scheduler at {scheduler}: {exc}") from None
+    try:
+        futures = {}
+        for index, base, params in runs:
+            fut = client.submit(execute, runner, options, index, base, params,
+                                key=f"rover-dyn-sweep-{tag}-{index}", pure=False)
+            futures[fut] = index
+        for fut in as_completed(futures):
+            index = futures[fut]
+            try:
+                record = fut.result()
+            except KilledWorker as exc:
+                record = {"run_index": index, "status": "failed", "error_type": "KilledWorker",
+                          "error_message": str(exc), "worker": None}
+            fut.release()
+            yield record
+    finally:
+        client.close()

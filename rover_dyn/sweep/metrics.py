@@ -1,0 +1,146 @@
+"""Scalar metrics of one rollout, computed from its :class:`~rover_dyn.trajectory.Trajectory`.
+
+Each metric is a function ``traj -> float`` registered in :data:`METRICS` under its name
+(the name carries the unit). Poses are relative to the start: ``final_x_m`` is the base's
+displacement along world x, ``final_yaw_deg`` its change of heading.
+
+| name                 | unit | meaning |
+|----------------------|------|---------|
+| final_x_m            | m    | x displacement of the base, start to end, world frame |
+| final_y_m            | m    | y displacement of the base, start to end, world frame |
+| final_yaw_deg        | deg  | change of heading (yaw unwrapped) |
+| distance_m           | m    | length of the base's planar path |
+| turning_radius_m     | m    | radius of the circle fitted to the planar path (Kasa least squares) after the transient; inf when the heading turns less than 5° |
+| mean_slip            | -    | slip ratio averaged over wheels in contact and samples after the transient |
+| mean_slip_angle_deg  | deg  | slip angle averaged the same way |
+| max_sinkage_m        | m    | largest sinkage of any wheel |
+| stuck                | 0/1  | 1 when the mean slip of the last quarter is >= 0.9 (the rover moves at less than a tenth of the wheels' rim speed) or the base's mean speed there is below 1 mm/s |
+| energy_J             | J    | energy delivered by the drive motors, integral of sum(tau * omega) dt (needs the motor torques, see :func:`energy_used`) |
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+TRANSIENT_FRACTION = 0.2    # the first 20 % of samples are the start-up transient
+STUCK_SLIP = 0.9            # [-] mean slip above which a rover is stuck
+STUCK_SPEED = 1e-3          # [m/s] mean base speed below which a rover is stuck
+STRAIGHT_YAW_DEG = 5.0      # [deg] heading change below which the path is a straight line
+
+
+def _steady(traj) -> slice:
+    return slice(int(TRANSIENT_FRACTION * traj.n_samples), None)
+
+
+def final_x_m(traj) -> float:
+    pose = traj.base_pose_planar()
+    return float(pose[-1, 0] - pose[0, 0])
+
+
+def final_y_m(traj) -> float:
+    pose = traj.base_pose_planar()
+    return float(pose[-1, 1] - pose[0, 1])
+
+
+def final_yaw_deg(traj) -> float:
+    pose = traj.base_pose_planar()
+    return float(math.degrees(pose[-1, 2] - pose[0, 2]))
+
+
+def distance_m(traj) -> float:
+    xy = traj.base_pose_planar()[:, :2]
+    return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
+
+
+def fit_circle(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
+    """Centre (xc, yc) and radius R of the least-squares circle through the points
+    (Kasa's algebraic fit: x^2 + y^2 = 2 xc x + 2 yc y + c, R^2 = c + xc^2 + yc^2).
+    Coordinates are centred first for conditioning."""
+    mx, my = float(np.mean(x)), float(np.mean(y))
+    u, w = x - mx, y - my
+    A = np.column_stack([2.0 * u, 2.0 * w, np.ones_like(u)])
+    b = u * u + w * w
+    (uc, wc, c), *_ = np.linalg.lstsq(A, b, rcond=None)
+    return uc + mx, wc + my, float(math.sqrt(max(c + uc * uc + wc * wc, 0.0)))
+
+
+def turning_radius_m(traj) -> float:
+    pose = traj.base_pose_planar()[_steady(traj)]
+    if len(pose) < 3 or abs(math.degrees(pose[-1, 2] - pose[0, 2])) < STRAIGHT_YAW_DEG:
+        return math.inf
+    return fit_circle(pose[:, 0], pose[:, 1])[2]
+
+
+def _in_contact_mean(values: np.ndarray, sinkage: np.ndarray) -> float:
+    mask = sinkage > 0.0
+    if not mask.any():
+        return math.nan
+    return float(np.mean(values[mask]))
+
+
+def mean_slip(traj) -> float:
+    s = _steady(traj)
+    return _in_contact_mean(traj.slip[s], traj.sinkage[s])
+
+
+def mean_slip_angle_deg(traj) -> float:
+    s = _steady(traj)
+    return math.degrees(_in_contact_mean(traj.slip_angle[s], traj.sinkage[s]))
+
+
+def max_sinkage_m(traj) -> float:
+    return float(np.max(traj.sinkage))
+
+
+def stuck(traj) -> float:
+    last = slice(int(0.75 * traj.n_samples), None)
+    slip_end = _in_contact_mean(traj.slip[last], traj.sinkage[last])
+    xy = traj.base_pose_planar()[last, :2]
+    t = traj.t[last]
+    speed = float(np.linalg.norm(xy[-1] - xy[0]) / (t[-1] - t[0])) if t[-1] > t[0] else 0.0
+    return float((slip_end >= STUCK_SLIP) or speed < STUCK_SPEED)
+
+
+def energy_used(t: np.ndarray, tau: np.ndarray, omega: np.ndarray) -> float:
+    """Energy delivered by the motors [J]: trapezoidal integral of sum_j tau_j omega_j.
+
+    Args:
+        t: (N,) sample times [s].
+        tau: (N, J) motor torques [N m].
+        omega: (N, J) joint rates [rad/s].
+    """
+    power = np.sum(np.asarray(tau) * np.asarray(omega), axis=1)  # [W]
+    return float(np.trapezoid(power, t))
+
+
+def energy_J(traj) -> float:
+    """From the drive torques and rates the rollout records: ``traj.meta["drive_power_W"]``
+    (N,) or ``traj.meta["tau_drive"]`` and ``traj.meta["omega_drive"]`` (N, W); NaN when
+    the rollout records neither."""
+    meta = traj.meta or {}
+    if "drive_power_W" in meta:
+        return float(np.trapezoid(np.asarray(meta["drive_power_W"], dtype=float), traj.t))
+    if "tau_drive" in meta and "omega_drive" in meta:
+        return energy_used(traj.t, np.asarray(meta["tau_drive"], float), np.asarray(meta["omega_drive"], float))
+    return math.nan
+
+
+METRICS = {
+    "final_x_m": final_x_m,
+    "final_y_m": final_y_m,
+    "final_yaw_deg": final_yaw_deg,
+    "distance_m": distance_m,
+    "turning_radius_m": turning_radius_m,
+    "mean_slip": mean_slip,
+    "mean_slip_angle_deg": mean_slip_angle_deg,
+    "max_sinkage_m": max_sinkage_m,
+    "stuck": stuck,
+    "energy_J": energy_J,
+}
+DEFAULT_METRICS = tuple(METRICS)
+
+
+def compute(traj, names=DEFAULT_METRICS) -> dict[str, float]:
+    """The named metrics of ``traj`` (see :data:`METRICS`)."""
+    return {name: METRICS[name](traj) for name in names}

@@ -1,0 +1,161 @@
+"""One run of a sweep: build the scenario, roll it out, compute the metrics.
+
+A *runner* is a function ``runner(base, params, **options) -> dict`` of metric values:
+``base`` is the spec's base scenario (URDF path made absolute), ``params`` the run's
+values of the varied parameters (see :func:`rover_dyn.sweep.spec.apply_parameters`).
+A spec names its runner as ``"module:function"``, so that every worker (a local process
+or a Dask worker on another machine) imports it by name. Two are provided:
+
+* :func:`run_one` (the default): a rollout with :func:`rover_dyn.rollout.simulate` and
+  the metrics of :mod:`rover_dyn.sweep.metrics`;
+* :func:`synthetic_run`: a closed-form stand-in with no physics engine, which sleeps for
+  a chosen time: a dry run of the sweep machinery (a cluster, a kill, a resume) that
+  costs nothing to compute. Not a rover model.
+
+:func:`execute` wraps a runner for the engines: it never raises, and returns the run's
+result record (status, metrics or error, wall time, worker).
+"""
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import math
+import os
+import socket
+import sys
+import time
+import traceback
+
+from ..errors import DivergenceError, ParameterError, UnknownNameError
+from .spec import apply_parameters, resolve_soil
+
+_TRACEBACK_LIMIT = 4000  # [characters] of a failed run's traceback kept in the database
+
+
+def resolve_runner(path: str):
+    """The function named ``"module:function"``."""
+    module_name, _, attr = path.partition(":")
+    try:
+        module = importlib.import_module(module_name)
+    except ImportError as exc:
+        raise ParameterError("runner", path, f"an importable module ({exc})") from None
+    try:
+        return getattr(module, attr)
+    except AttributeError:
+        names = [n for n in dir(module) if callable(getattr(module, n)) and not n.startswith("_")]
+        raise UnknownNameError(f"function in {module_name}", attr, names) from None
+
+
+def build_scenario(base: dict, params: dict):
+    """The :class:`rover_dyn.rollout.Scenario` of one run: base updated with the run's
+    parameters, the soil preset with its ``soil.*`` overrides applied, ``slope_deg``
+    made an inclined plane when the scenario has no field of that name."""
+    from ..rollout import Scenario
+
+    inputs = apply_parameters(base, params)
+    fields = {f.name for f in dataclasses.fields(Scenario)}
+    if "soil_overrides" in inputs:
+        inputs["soil"] = resolve_soil(inputs)
+        del inputs["soil_overrides"]
+    if "slope_deg" in inputs and "slope_deg" not in fields:
+        slope = inputs.pop("slope_deg")
+        inputs["terrain"] = _incline(slope, inputs.get("terrain"))
+    return Scenario(**inputs)
+
+
+def _incline(slope_deg: float, terrain):
+    """An inclined plane of ``slope_deg`` [deg]; it keeps the uphill heading of a
+    ``terrain`` that is already a slope (default: uphill along +x)."""
+    from ..terrain import Slope, parse_terrain
+
+    yaw = 0.0
+    if terrain is not None:
+        current = parse_terrain(terrain)
+        yaw = getattr(current, "uphill_yaw", 0.0)
+    return Slope(math.radians(slope_deg), yaw)
+
+
+def run_one(base: dict, params: dict, metrics=None) -> dict:
+    """Roll out one run and return its metrics (all of :data:`metrics.METRICS`, or the
+    named ones). Raises what the rollout raises (e.g. :class:`DivergenceError`)."""
+    from ..rollout import simulate
+    from . import metrics as metrics_mod
+
+    scenario = build_scenario(base, params)
+    traj = simulate(scenario)
+    return metrics_mod.compute(traj, metrics or metrics_mod.DEFAULT_METRICS)
+
+
+def synthetic_run(base: dict, params: dict, sleep_s: float = 0.0, max_dt: float = 0.05) -> dict:
+    """A closed-form stand-in for :func:`run_one` (not a rover model: a dry run of the
+    sweep machinery). Deterministic in ``(base, params)``; sleeps ``sleep_s`` [s].
+
+    Kinematics of a steered vehicle of wheelbase 0.6 m on wheels of radius 0.09 m, with a
+    slip ratio that grows with the slope against the soil's friction angle; raises
+    :class:`DivergenceError` when ``dt > max_dt`` (as a too-large step does in a rollout).
+    """
+    inputs = apply_parameters(base, params)
+    soil = resolve_soil(inputs)
+    dt = float(inputs.get("dt", 0.01))
+    duration = float(inputs.get("duration_s", 1.0))
+    if dt > max_dt:
+        raise DivergenceError(f"synthetic rollout diverged: dt = {dt} s > {max_dt} s; try dt <= {max_dt} s")
+    phi = soil.phi if soil is not None else math.radians(35.0)
+    slope = math.radians(float(inputs.get("slope_deg", 0.0)))
+    delta = math.radians(float(inputs.get("steer_deg", 0.0)))
+    omega = float(inputs.get("wheel_speed_rad_s", 0.4))
+    r, wheelbase = 0.09, 0.6                                     # [m]
+    slip = min(1.0, 0.05 + (max(0.0, math.tan(slope)) / math.tan(phi)) ** 2)
+    speed = r * omega * (1.0 - slip)                             # [m/s]
+    radius = math.inf if delta == 0 else wheelbase / (2.0 * math.sin(abs(delta)))
+    yaw = 0.0 if math.isinf(radius) else math.copysign(speed * duration / radius, delta)
+    x = speed * duration if yaw == 0 else radius * math.sin(abs(yaw))
+    y = 0.0 if yaw == 0 else math.copysign(radius * (1.0 - math.cos(yaw)), delta)
+    k_phi = soil.k_phi if soil is not None else 8e5
+    n = soil.n if soil is not None else 1.0
+    sinkage = (35.0 * 9.81 / 4 / (0.11 * k_phi)) ** (1.0 / n) * (1.0 + slip)   # [m]
+    if sleep_s > 0:
+        time.sleep(sleep_s)
+    return {
+        "final_x_m": x, "final_y_m": y, "final_yaw_deg": math.degrees(yaw),
+        "distance_m": speed * duration, "turning_radius_m": radius, "mean_slip": slip,
+        "mean_slip_angle_deg": 0.0, "max_sinkage_m": sinkage, "stuck": float(slip >= 0.9),
+        "energy_J": 4 * 2.0 * omega * duration * (1.0 + 4 * slip),
+    }
+
+
+def _worker_name() -> str:
+    if "distributed" in sys.modules:
+        try:
+            from distributed import get_worker
+            return get_worker().address
+        except (ImportError, ValueError):
+            pass
+    return f"{socket.gethostname()}:{os.getpid()}"
+
+
+def execute(runner_path: str, runner_options: dict, run_index: int, base: dict, params: dict) -> dict:
+    """Run one run with the named runner and return its result record; never raises.
+
+    The record: ``run_index``, ``status`` ('ok' or 'failed'), ``metrics`` (a dict) or
+    ``error_type``, ``error_message`` and ``traceback``, ``wall_s``, ``worker``, ``version``.
+    """
+    from .. import __version__
+
+    start = time.perf_counter()
+    record = {"run_index": run_index, "worker": _worker_name(), "version": __version__}
+    try:
+        runner = resolve_runner(runner_path)
+        metrics = runner(base, params, **runner_options)
+        record.update(status="ok", metrics={k: _plain(v) for k, v in dict(metrics).items()})
+    except Exception as exc:  # a failing run is recorded, the sweep goes on
+        record.update(status="failed", error_type=type(exc).__name__, error_message=str(exc),
+                      traceback=traceback.format_exc()[-_TRACEBACK_LIMIT:])
+    record["wall_s"] = time.perf_counter() - start
+    return record
+
+
+def _plain(x):
+    """numpy scalars to Python scalars (exact), for pickling and SQLite."""
+    item = getattr(x, "item", None)
+    return item() if callable(item) and getattr(x, "shape", None) == () else x

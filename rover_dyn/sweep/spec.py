@@ -1,0 +1,484 @@
+"""Sweep specification: the base scenario, the parameters to vary, the metrics to record.
+
+A spec is a YAML or TOML file, a ``dict`` of the same shape, or a :class:`SweepSpec`::
+
+    name: steer-speed-soil          # free text (optional)
+    seed: 7                         # seeds every random draw (default 0)
+    base:                           # the scenario every run starts from (rover_dyn.rollout.Scenario fields)
+      urdf: urdf/rover4.urdf
+      soil: jfr2007                 # a preset name (rover_dyn.soil.soil_preset_names())
+      duration_s: 5.0
+      dt: 0.005
+      wheel_speed_rad_s: 0.4
+    grid:                           # Cartesian product, the first key varies slowest
+      steer_deg: [0, 10, 20]                          # explicit values
+      wheel_speed_rad_s: {start: 0.2, stop: 0.6, num: 3}   # linspace, both ends included
+    random:                         # `samples` draws per grid point
+      samples: 4
+      soil.c: {dist: uniform, low: 500, high: 1200}            # [Pa]
+      soil.phi_deg: {dist: normal, mean: 35, std: 2, low: 25, high: 45}   # truncated
+      soil.k_phi: {dist: loguniform, low: 4.0e5, high: 2.0e6}
+      soil: {dist: choice, values: [jfr2007, cmu-sand]}
+    metrics: [final_x_m, final_y_m, turning_radius_m, mean_slip, max_sinkage_m, stuck]
+    runner: rover_dyn.sweep.runner:run_one    # optional: "module:function"
+    runner_options: {}                        # optional keyword arguments of the runner
+
+Parameter names: a field of the scenario (``steer_deg``, ``wheel_speed_rad_s``,
+``duration_s``, ``dt``, ...), ``slope_deg`` (an inclined plane, uphill along +x),
+``soil`` (a preset name), ``soil.<field>`` for any field of
+:class:`~rover_dyn.soil.SoilParameters` (applied to the run's soil preset, SI units) and
+``soil.phi_deg`` (the friction angle in degrees).
+
+Run order and randomness: run ``i`` is grid point ``i // samples`` and draw
+``i % samples``. Each random value is drawn from its own stream,
+``SeedSequence([seed, i, crc32(name)])``, so a run's draws depend only on the seed, the
+run index and the parameter's name: never on which worker runs it, nor on the order the
+runs finish, nor on the other random parameters. Draws are made here, in the
+coordinating process, before any run starts.
+
+Every run's parameters are checked when the spec is loaded (:meth:`SweepSpec.check`):
+a bad entry fails before anything runs, naming the entry.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import itertools
+import json
+import math
+import tomllib
+import zlib
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import ParameterError, RoverDynError, UnknownNameError
+from ..soil import SoilParameters, soil_preset, soil_preset_names
+
+DEFAULT_RUNNER = "rover_dyn.sweep.runner:run_one"
+
+# Scenario fields used when rover_dyn.rollout is not importable (kept in step with it).
+_FALLBACK_SCENARIO_FIELDS = ("urdf", "soil", "terrain", "steer_deg", "wheel_speed_rad_s",
+                             "duration_s", "dt", "integrator")
+# Parameters the sweep understands beyond the scenario's own fields.
+_EXTRA_PARAMETERS = ("slope_deg", "soil.phi_deg")
+_TOP_LEVEL_KEYS = ("name", "seed", "base", "grid", "random", "metrics", "runner", "runner_options")
+_DISTRIBUTIONS = {
+    "uniform": ("low", "high"),
+    "loguniform": ("low", "high"),
+    "normal": ("mean", "std"),       # optional truncation: low, high
+    "choice": ("values",),
+}
+# Column names of the results table that parameters and metrics may not take.
+RESERVED_COLUMNS = ("run_index", "status", "error_type", "error_message", "traceback",
+                    "wall_s", "worker", "finished_at", "version")
+
+
+class SpecError(ParameterError):
+    """A sweep spec entry is invalid. ``field`` is the entry's path, e.g. ``grid.steer_deg``."""
+
+
+def scenario_fields() -> tuple[str, ...]:
+    """Names of the fields of :class:`rover_dyn.rollout.Scenario` (a fallback list while
+    the rollout module is not importable)."""
+    try:
+        from ..rollout import Scenario
+    except ImportError:
+        return _FALLBACK_SCENARIO_FIELDS
+    return tuple(f.name for f in dataclasses.fields(Scenario))
+
+
+def valid_parameter_names() -> tuple[str, ...]:
+    soil_fields = tuple(f"soil.{name}" for name in SoilParameters.field_names())
+    return tuple(dict.fromkeys(scenario_fields() + _EXTRA_PARAMETERS + soil_fields))
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool) and math.isfinite(x)
+
+
+@dataclass(frozen=True)
+class GridParameter:
+    """A parameter taking each of ``values`` in turn (one axis of the grid)."""
+
+    name: str
+    values: tuple
+
+    @classmethod
+    def parse(cls, name: str, entry) -> "GridParameter":
+        where = f"grid.{name}"
+        if isinstance(entry, dict):
+            unknown = set(entry) - {"start", "stop", "num"}
+            if unknown or not {"start", "stop", "num"} <= set(entry):
+                raise SpecError(where, entry, "a list of values or {start, stop, num} (linspace, ends included)")
+            start, stop, num = entry["start"], entry["stop"], entry["num"]
+            for key, value in (("start", start), ("stop", stop)):
+                if not _is_number(value):
+                    raise SpecError(f"{where}.{key}", value, "a finite number")
+            if not isinstance(num, int) or isinstance(num, bool) or num < 1:
+                raise SpecError(f"{where}.num", num, "an integer >= 1 (an empty range runs nothing)")
+            values = tuple(float(x) for x in np.linspace(start, stop, num))
+        elif isinstance(entry, (list, tuple)):
+            values = tuple(entry)
+        else:
+            values = (entry,)
+        if not values:
+            raise SpecError(where, list(values), "a non-empty list of values (an empty range runs nothing)")
+        for v in values:
+            if not (_is_number(v) or isinstance(v, str)):
+                raise SpecError(where, v, "numbers or (for soil) preset names")
+        return cls(name, values)
+
+    def to_dict(self):
+        return list(self.values)
+
+
+@dataclass(frozen=True)
+class RandomParameter:
+    """A parameter drawn from a distribution, independently for every run."""
+
+    name: str
+    dist: str
+    args: dict
+
+    @classmethod
+    def parse(cls, name: str, entry) -> "RandomParameter":
+        where = f"random.{name}"
+        if not isinstance(entry, dict) or "dist" not in entry:
+            raise SpecError(where, entry, "{dist: " + " | ".join(_DISTRIBUTIONS) + ", ...}")
+        dist = entry["dist"]
+        if dist not in _DISTRIBUTIONS:
+            raise UnknownNameError(f"distribution of {where}", str(dist), _DISTRIBUTIONS)
+        args = {k: v for k, v in entry.items() if k != "dist"}
+        required = _DISTRIBUTIONS[dist]
+        allowed = set(required) | ({"low", "high"} if dist == "normal" else set())
+        for key in required:
+            if key not in args:
+                raise SpecError(f"{where}.{key}", None, f"required for dist {dist}: {', '.join(required)}")
+        for key in args:
+            if key not in allowed:
+                raise SpecError(f"{where}.{key}", args[key], f"keys of dist {dist}: {', '.join(sorted(allowed))}")
+        if dist == "choice":
+            values = args["values"]
+            if not isinstance(values, (list, tuple)) or not values:
+                raise SpecError(f"{where}.values", values, "a non-empty list (an empty range runs nothing)")
+            args = {"values": list(values)}
+        else:
+            for key, value in args.items():
+                if not _is_number(value):
+                    raise SpecError(f"{where}.{key}", value, "a finite number")
+            if dist in ("uniform", "loguniform") and not args["low"] < args["high"]:
+                raise SpecError(f"{where}.high", args["high"], f"> low = {args['low']} (an empty range runs nothing)")
+            if dist == "loguniform" and not args["low"] > 0:
+                raise SpecError(f"{where}.low", args["low"], "> 0 for dist loguniform")
+            if dist == "normal":
+                if not args["std"] > 0:
+                    raise SpecError(f"{where}.std", args["std"], "> 0")
+                lo, hi = args.get("low", -math.inf), args.get("high", math.inf)
+                if not lo < hi:
+                    raise SpecError(f"{where}.high", hi, f"> low = {lo} (an empty range runs nothing)")
+        return cls(name, dist, args)
+
+    def draw(self, seed: int, run_index: int):
+        """The value of this parameter in run ``run_index``: a function of (seed, run
+        index, name) only."""
+        stream = np.random.SeedSequence([seed, run_index, zlib.crc32(self.name.encode())])
+        rng = np.random.default_rng(stream)
+        a = self.args
+        if self.dist == "uniform":
+            return float(rng.uniform(a["low"], a["high"]))
+        if self.dist == "loguniform":
+            return float(math.exp(rng.uniform(math.log(a["low"]), math.log(a["high"]))))
+        if self.dist == "choice":
+            return a["values"][int(rng.integers(len(a["values"])))]
+        lo, hi = a.get("low", -math.inf), a.get("high", math.inf)
+        for _ in range(10_000):  # truncated normal by rejection: still a pure function of the stream
+            x = float(rng.normal(a["mean"], a["std"]))
+            if lo <= x <= hi:
+                return x
+        raise SpecError(f"random.{self.name}", a, "a truncation [low, high] holding some of the normal's mass")
+
+    def to_dict(self):
+        return {"dist": self.dist, **self.args}
+
+
+@dataclass(frozen=True)
+class Run:
+    """One run of a sweep: its index and the values of the varied parameters."""
+
+    index: int
+    params: dict
+
+
+@dataclass(frozen=True)
+class SweepSpec:
+    """A parsed, validated sweep specification (see the module docstring for the format).
+
+    Attributes:
+        base: scenario fields shared by every run.
+        grid: parameters on the grid, in the order given (first slowest).
+        random: parameters drawn at random, ``samples`` draws per grid point.
+        samples: draws per grid point (1 when there are no random parameters).
+        seed: seed of the random draws.
+        metrics: names of the metrics to record (see :mod:`rover_dyn.sweep.metrics`).
+        runner: ``"module:function"`` called as ``function(base, params, **runner_options)``.
+        base_dir: directory relative paths in ``base`` (``urdf``) are resolved against,
+            after the current directory.
+    """
+
+    base: dict
+    grid: tuple[GridParameter, ...] = ()
+    random: tuple[RandomParameter, ...] = ()
+    samples: int = 1
+    seed: int = 0
+    metrics: tuple[str, ...] = ()
+    name: str = "sweep"
+    runner: str = DEFAULT_RUNNER
+    runner_options: dict = field(default_factory=dict)
+    base_dir: str = "."
+
+    # ----------------------------------------------------------------- construction
+    @classmethod
+    def from_dict(cls, data: dict, base_dir=".") -> "SweepSpec":
+        """Parse and validate a spec given as a dict (the YAML/TOML document)."""
+        from . import metrics as metrics_mod
+
+        if not isinstance(data, dict):
+            raise SpecError("spec", type(data).__name__, "a mapping with keys " + ", ".join(_TOP_LEVEL_KEYS))
+        for key in data:
+            if key not in _TOP_LEVEL_KEYS:
+                raise UnknownNameError("spec entry", str(key), _TOP_LEVEL_KEYS)
+        base = data.get("base") or {}
+        if not isinstance(base, dict):
+            raise SpecError("base", base, "a mapping of scenario fields")
+        valid = valid_parameter_names()
+        for key in base:
+            if key not in valid or key.startswith("soil."):
+                raise UnknownNameError("base scenario field", str(key),
+                                       [n for n in valid if not n.startswith("soil.")])
+        grid_entries = data.get("grid") or {}
+        random_entries = dict(data.get("random") or {})
+        if not isinstance(grid_entries, dict):
+            raise SpecError("grid", grid_entries, "a mapping: parameter -> values")
+        if not isinstance(random_entries, dict):
+            raise SpecError("random", random_entries, "a mapping: samples, parameter -> distribution")
+        samples = random_entries.pop("samples", None)
+        for section, entries in (("grid", grid_entries), ("random", random_entries)):
+            for name in entries:
+                if name not in valid:
+                    raise UnknownNameError(f"parameter in {section}", str(name), valid)
+        both = set(grid_entries) & set(random_entries)
+        if both:
+            name = sorted(both)[0]
+            raise SpecError(f"random.{name}", random_entries[name], f"a parameter not already on the grid (grid.{name})")
+        grid = tuple(GridParameter.parse(n, e) for n, e in grid_entries.items())
+        random = tuple(RandomParameter.parse(n, e) for n, e in random_entries.items())
+        if samples is None:
+            samples = 1
+            if random:
+                raise SpecError("random.samples", None, "an integer >= 1 (draws per grid point)")
+        if not isinstance(samples, int) or isinstance(samples, bool) or samples < 1:
+            raise SpecError("random.samples", samples, "an integer >= 1 (an empty range runs nothing)")
+        if samples > 1 and not random:
+            raise SpecError("random.samples", samples, "1 without random parameters (runs are deterministic)")
+        seed = data.get("seed", 0)
+        if not isinstance(seed, int) or isinstance(seed, bool) or seed < 0:
+            raise SpecError("seed", seed, "an integer >= 0")
+        metrics = data.get("metrics") or list(metrics_mod.DEFAULT_METRICS)
+        if isinstance(metrics, str):
+            metrics = [metrics]
+        for m in metrics:
+            if m not in metrics_mod.METRICS:
+                raise UnknownNameError("metric", str(m), metrics_mod.METRICS)
+        for name in list(metrics) + [p.name for p in grid + random]:
+            if name in RESERVED_COLUMNS:
+                raise SpecError("metrics" if name in metrics else "grid/random", name,
+                                "any name but " + ", ".join(RESERVED_COLUMNS))
+        runner = data.get("runner", DEFAULT_RUNNER)
+        if not isinstance(runner, str) or runner.count(":") != 1:
+            raise SpecError("runner", runner, '"package.module:function"')
+        runner_options = data.get("runner_options") or {}
+        if not isinstance(runner_options, dict):
+            raise SpecError("runner_options", runner_options, "a mapping of keyword arguments")
+        spec = cls(base=dict(base), grid=grid, random=random, samples=samples, seed=seed,
+                   metrics=tuple(dict.fromkeys(metrics)), name=str(data.get("name", "sweep")),
+                   runner=runner, runner_options=dict(runner_options), base_dir=str(base_dir))
+        spec.check()
+        return spec
+
+    # ----------------------------------------------------------------- the runs
+    @property
+    def n_grid_points(self) -> int:
+        return math.prod(len(p.values) for p in self.grid)
+
+    @property
+    def n_runs(self) -> int:
+        return self.n_grid_points * self.samples
+
+    @property
+    def parameter_names(self) -> tuple[str, ...]:
+        return tuple(p.name for p in self.grid) + tuple(p.name for p in self.random)
+
+    def runs(self) -> list[Run]:
+        """Every run, in index order, with its parameter values (grid then random)."""
+        runs = []
+        points = itertools.product(*(p.values for p in self.grid))
+        for g, point in enumerate(points):
+            for k in range(self.samples):
+                index = g * self.samples + k
+                params = {p.name: v for p, v in zip(self.grid, point)}
+                params.update({p.name: p.draw(self.seed, index) for p in self.random})
+                runs.append(Run(index, params))
+        return runs
+
+    def resolved_base(self) -> dict:
+        """``base`` with ``urdf`` made an absolute path (what the workers receive)."""
+        base = dict(self.base)
+        if isinstance(base.get("urdf"), str):
+            base["urdf"] = str(self._resolve_path(base["urdf"]))
+        return base
+
+    def _resolve_path(self, path: str) -> Path:
+        p = Path(path)
+        if p.is_absolute() or p.exists():
+            return p.resolve()
+        return (Path(self.base_dir) / p).resolve()
+
+    # ----------------------------------------------------------------- validation
+    def check(self) -> None:
+        """Validate every run's inputs; raise naming the first bad entry.
+
+        Checked: durations and time steps positive, soil presets known, soil parameters
+        in their valid ranges after the run's overrides, the URDF file present.
+        """
+        if self.n_runs == 0:
+            raise SpecError("grid", {p.name: list(p.values) for p in self.grid}, "at least one run")
+        base = self.base
+        if "urdf" in base:
+            urdf = self._resolve_path(str(base["urdf"]))
+            if not urdf.is_file():
+                raise SpecError("base.urdf", base["urdf"], f"an existing URDF file (looked at {urdf})")
+        varied = {p.name: ("grid" if isinstance(p, GridParameter) else "random") for p in self.grid + self.random}
+        soils_checked = set()
+        for run in self.runs():
+            inputs = apply_parameters(base, run.params)
+
+            def where(name):
+                return f"{varied[name]}.{name} (run {run.index})" if name in varied else f"base.{name}"
+
+            for name in ("duration_s", "dt"):
+                if name in inputs:
+                    value = inputs[name]
+                    if not (_is_number(value) and value > 0):
+                        raise SpecError(where(name), value, "> 0 [s]")
+            if _is_number(inputs.get("dt")) and _is_number(inputs.get("duration_s")) and inputs["dt"] > inputs["duration_s"]:
+                raise SpecError(where("dt"), inputs["dt"], f"<= duration_s = {inputs['duration_s']} [s]")
+            if "steer_deg" in inputs and not (_is_number(inputs["steer_deg"]) and abs(inputs["steer_deg"]) < 90):
+                raise SpecError(where("steer_deg"), inputs["steer_deg"], "-90 < steer_deg < 90 [deg]")
+            if "slope_deg" in inputs and not (_is_number(inputs["slope_deg"]) and abs(inputs["slope_deg"]) < 90):
+                raise SpecError(where("slope_deg"), inputs["slope_deg"], "-90 < slope_deg < 90 [deg]")
+            if "wheel_speed_rad_s" in inputs and not _is_number(inputs["wheel_speed_rad_s"]):
+                raise SpecError(where("wheel_speed_rad_s"), inputs["wheel_speed_rad_s"], "a finite number [rad/s]")
+            soil = inputs.get("soil")
+            overrides = inputs.get("soil_overrides", {})
+            key = (repr(soil), tuple(sorted(overrides.items())))
+            if key in soils_checked:
+                continue
+            soils_checked.add(key)
+            if isinstance(soil, str):
+                try:
+                    params = soil_preset(soil)
+                except UnknownNameError:
+                    raise UnknownNameError(f"soil preset in {where('soil')}", soil, soil_preset_names()) from None
+            elif soil is None:
+                if overrides:
+                    raise SpecError("base.soil", None, "a soil preset name for the soil.* parameters to modify")
+                continue
+            else:
+                raise SpecError(where("soil"), soil, "a soil preset name: " + ", ".join(soil_preset_names()))
+            for name, value in overrides.items():
+                if not _is_number(value):
+                    pname = "soil.phi_deg" if name == "phi" and "soil.phi_deg" in varied else f"soil.{name}"
+                    raise SpecError(where(pname), value, "a finite number (SI units)")
+            try:
+                params.replace(**overrides)
+            except ParameterError as exc:
+                pname = "soil.phi_deg" if exc.field == "phi" and "soil.phi_deg" in varied else f"soil.{exc.field}"
+                raise SpecError(where(pname) if pname in varied else f"soil.{exc.field}",
+                                exc.value, exc.valid, f"soil {soil!r}") from None
+
+    # ----------------------------------------------------------------- identity
+    def to_dict(self) -> dict:
+        """The spec as a plain document (what :meth:`from_dict` reads)."""
+        random = {"samples": self.samples, **{p.name: p.to_dict() for p in self.random}} if self.random else {}
+        return {
+            "name": self.name, "seed": self.seed, "base": self.base,
+            "grid": {p.name: p.to_dict() for p in self.grid}, "random": random,
+            "metrics": list(self.metrics), "runner": self.runner, "runner_options": self.runner_options,
+        }
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def digest(self) -> str:
+        """SHA-256 of the canonical JSON of the spec: a sweep directory belongs to one spec."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()
+
+
+def apply_parameters(base: dict, params: dict) -> dict:
+    """The base scenario updated with one run's parameter values. ``soil.*`` values are
+    gathered under the key ``soil_overrides`` (field -> value, SI: ``soil.phi_deg`` becomes
+    ``phi`` in radians); every other parameter replaces the base field of its name."""
+    inputs = dict(base)
+    overrides = dict(inputs.pop("soil_overrides", {}))
+    for name, value in params.items():
+        if name == "soil.phi_deg":
+            overrides["phi"] = math.radians(value)
+        elif name.startswith("soil."):
+            overrides[name[5:]] = value
+        else:
+            inputs[name] = value
+    if overrides:
+        inputs["soil_overrides"] = overrides
+    return inputs
+
+
+def resolve_soil(inputs: dict) -> SoilParameters | None:
+    """The :class:`SoilParameters` of a run's inputs (preset + overrides), or None when
+    the inputs name no soil."""
+    soil = inputs.get("soil")
+    if soil is None:
+        return None
+    params = soil if isinstance(soil, SoilParameters) else soil_preset(soil)
+    overrides = inputs.get("soil_overrides")
+    return params.replace(**overrides) if overrides else params
+
+
+def load_spec(source) -> SweepSpec:
+    """A :class:`SweepSpec` from a YAML (``.yaml``/``.yml``) or TOML (``.toml``) file, a
+    dict, or a SweepSpec (returned as is)."""
+    if isinstance(source, SweepSpec):
+        return source
+    if isinstance(source, dict):
+        return SweepSpec.from_dict(source)
+    path = Path(source)
+    if not path.is_file():
+        raise SpecError("SPEC", str(source), "an existing .yaml, .yml or .toml file")
+    text = path.read_text()
+    try:
+        if path.suffix == ".toml":
+            data = tomllib.loads(text)
+        elif path.suffix in (".yaml", ".yml"):
+            import yaml
+            data = yaml.safe_load(text)
+        else:
+            raise SpecError("SPEC", str(source), "a file ending in .yaml, .yml or .toml")
+    except (tomllib.TOMLDecodeError, ValueError) as exc:
+        if isinstance(exc, RoverDynError):
+            raise
+        raise SpecError("SPEC", str(source), f"valid {path.suffix[1:].upper()} ({exc})") from None
+    except Exception as exc:  # yaml.YAMLError
+        raise SpecError("SPEC", str(source), f"valid YAML ({exc})") from None
+    return SweepSpec.from_dict(data, base_dir=path.parent)
