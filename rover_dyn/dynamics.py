@@ -1,0 +1,140 @@
+"""Forward dynamics of the vehicle, eq. (19) of the seed paper:
+
+    H(q) [v̇_0; ω̇_0; q̈] + C(q, v) = [F_0; N_0; τ] + Jᵀ [F_e; N_e]
+
+solved with Pinocchio's articulated-body algorithm (ABA, O(n)): the external wrenches
+(F_e, N_e: soil forces and moments on each wheel) enter as ``fext``, one spatial force per
+joint, expressed in that joint's local frame (Pinocchio's convention).
+
+* :func:`forward_dynamics`: the migration seam for SpaceDyn users. Wrenches are given like
+  SpaceDyn's end-point forces (link, point, force, moment in the world frame).
+* :func:`forward_dynamics_dense`: the same accelerations by a dense solve,
+  H = CRBA, C = RNEA(q, v, 0), Jᵀ f from the joint Jacobians, Cholesky (SpaceDyn's way);
+  the benchmark baseline.
+* :func:`world_wrench_to_local`: the conversion used by both and by the rollout step.
+
+Units: forces [N], moments [N m], points [m]; q, v, a, tau in Pinocchio's layout (see
+:mod:`rover_dyn.vehicle`).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+from scipy.linalg import cho_factor, cho_solve
+
+from .errors import ParameterError, UnknownNameError
+
+
+def _vec3(x, what: str) -> np.ndarray:
+    a = np.asarray(x, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.isfinite(a).all():
+        raise ParameterError(what, x, "a finite 3-vector", "forward_dynamics wrench")
+    return a
+
+
+def world_wrench_to_local(oMi: pin.SE3, point_world, force_world, moment_world) -> np.ndarray:
+    """The 6-vector (linear, angular) of a wrench in joint i's local frame, about its origin.
+
+    The wrench is a force F applied at point p plus a pure moment M, all in world
+    coordinates. About the world origin it is (F, M + p × F); ``oMi.actInv`` moves it to the
+    joint frame: (Rᵀ F, Rᵀ (M + (p − o_i) × F)).
+    """
+    R, o = oMi.rotation, oMi.translation
+    F = np.asarray(force_world, dtype=float)
+    M = np.asarray(moment_world, dtype=float) + np.cross(np.asarray(point_world, dtype=float) - o, F)
+    return np.concatenate([R.T @ F, R.T @ M])
+
+
+def _joint_of(model: pin.Model, link_name: str) -> int:
+    if model.existBodyName(link_name):
+        return model.frames[model.getBodyId(link_name)].parentJoint
+    if model.existJointName(link_name):  # convenience: a joint name means the body it moves
+        return model.getJointId(link_name)
+    raise UnknownNameError("link", link_name, [f.name for f in model.frames if f.type == pin.FrameType.BODY])
+
+
+def build_fext(model: pin.Model, data: pin.Data, q, wrenches) -> pin.StdVec_Force:
+    """``fext`` (one ``pin.Force`` per joint, local frames) from world-frame wrenches.
+
+    Runs forward kinematics at q. ``wrenches``: iterable of
+    (link_name, point_world [m], force_world [N], moment_world [N m]).
+    """
+    pin.forwardKinematics(model, data, q)
+    fext = pin.StdVec_Force()
+    for _ in range(model.njoints):
+        fext.append(pin.Force.Zero())
+    for item in wrenches or ():
+        try:
+            link, p, F, M = item
+        except (TypeError, ValueError):
+            raise ParameterError("wrenches", item, "(link_name, point_world, force_world, moment_world)",
+                                 "forward_dynamics") from None
+        j = _joint_of(model, link)
+        f = world_wrench_to_local(data.oMi[j], _vec3(p, "point_world"), _vec3(F, "force_world"), _vec3(M, "moment_world"))
+        fext[j] = pin.Force(fext[j].vector + f)
+    return fext
+
+
+def _check_state(model: pin.Model, q, v, tau):
+    q = np.asarray(q, dtype=float)
+    v = np.asarray(v, dtype=float)
+    tau = np.zeros(model.nv) if tau is None else np.asarray(tau, dtype=float)
+    for name, x, n in (("q", q, model.nq), ("v", v, model.nv), ("tau", tau, model.nv)):
+        if x.shape != (n,):
+            raise ParameterError(name, f"shape {x.shape}", f"shape ({n},)", "forward_dynamics")
+        if not np.isfinite(x).all():
+            raise ParameterError(name, "non-finite entries", "finite numbers", "forward_dynamics")
+    return q, v, tau
+
+
+def forward_dynamics(model: pin.Model, q, v, tau, wrenches=(), data: pin.Data | None = None) -> np.ndarray:
+    """Joint accelerations a [m/s², rad/s²] of eq. (19) by ABA with external wrenches.
+
+    Args:
+        model: a Pinocchio model (e.g. ``Vehicle.model``), free-flyer root or not.
+        q, v, tau: configuration, velocity, joint torques (Pinocchio layout; tau None = 0).
+        wrenches: list of (link_name, point_world, force_world, moment_world), 3-vectors
+            in the world frame (SpaceDyn's F_e, N_e at a point of a link).
+        data: optional ``pin.Data`` to reuse.
+    Returns:
+        a, shape (nv,): base linear/angular acceleration in the base frame, then joints.
+    """
+    q, v, tau = _check_state(model, q, v, tau)
+    data = data or model.createData()
+    fext = build_fext(model, data, q, wrenches)
+    return pin.aba(model, data, q, v, tau, fext).copy()
+
+
+def forward_dynamics_dense(model: pin.Model, q, v, tau, wrenches=(), data: pin.Data | None = None) -> np.ndarray:
+    """The same accelerations as :func:`forward_dynamics`, by a dense solve of eq. (19):
+    H = CRBA(q), C = RNEA(q, v, 0), generalized external force Σ J_iᵀ f_i (joint Jacobians in
+    the local frame), then a Cholesky solve. O(n³); the SpaceDyn-style baseline."""
+    q, v, tau = _check_state(model, q, v, tau)
+    data = data or model.createData()
+    fext = build_fext(model, data, q, wrenches)
+    return dense_solve(model, data, q, v, tau, fext)
+
+
+def dense_solve(model: pin.Model, data: pin.Data, q, v, tau, fext) -> np.ndarray:
+    """a = H⁻¹ (τ − C + Σ J_iᵀ f_i) with H from CRBA and a Cholesky factorisation."""
+    H = pin.crba(model, data, q)
+    H = np.triu(H) + np.triu(H, 1).T
+    C = pin.nonLinearEffects(model, data, q, v)
+    pin.computeJointJacobians(model, data, q)
+    rhs = tau - C
+    for j in range(1, model.njoints):
+        f = fext[j].vector
+        if f.any():
+            rhs = rhs + pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL).T @ f
+    return cho_solve(cho_factor(H), rhs)
+
+
+def mass_matrix(model: pin.Model, data: pin.Data, q) -> np.ndarray:
+    """The full symmetric joint-space inertia matrix H(q) (CRBA fills the upper triangle)."""
+    H = pin.crba(model, data, q)
+    return np.triu(H) + np.triu(H, 1).T
+
+
+def total_energy(model: pin.Model, data: pin.Data, q, v) -> float:
+    """Kinetic plus gravitational potential energy [J] (Pinocchio's model.gravity)."""
+    return float(pin.computeKineticEnergy(model, data, q, v) + pin.computePotentialEnergy(model, data, q))

@@ -1,0 +1,208 @@
+"""Terrain: the undisturbed soil surface z = height(x, y) and its unit normal.
+
+Three surfaces, each vectorised over points (arrays of any matching shape in, arrays of
+that shape out; ``normal`` adds a trailing axis of 3):
+
+* :class:`Flat`: z = z0.
+* :class:`Slope`: an inclined plane through (0, 0, z0), rising along the heading
+  ``uphill_yaw`` with slope angle ``angle`` (the classic planetary traverse case).
+* :class:`HeightMap`: a regular grid of heights, bilinear between nodes, normals from the
+  bilinear surface's own gradient (so height and normal are consistent); outside the grid
+  the border value is held (flat continuation).
+
+The dynamics uses them through :func:`contact_geometry`: for a wheel centre p and radius r
+the sinkage is h = r - d, with d = (p_z - height(p_x, p_y)) n_z the distance from the centre
+to the local tangent plane (exact for Flat and Slope); the contact-frame z axis is the
+normal n. All lengths in [m], angles in [rad].
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from .errors import ParameterError
+
+
+def _finite(name: str, value, context: str) -> float:
+    if not (isinstance(value, (int, float)) and math.isfinite(value)):
+        raise ParameterError(name, value, "a finite number", context)
+    return float(value)
+
+
+class Terrain:
+    """Base class: a surface z = height(x, y) with unit normal (pointing up)."""
+
+    def height(self, x, y) -> np.ndarray:
+        raise NotImplementedError
+
+    def normal(self, x, y) -> np.ndarray:
+        raise NotImplementedError
+
+    def describe(self) -> dict:
+        return {"kind": type(self).__name__}
+
+
+@dataclass(frozen=True)
+class Flat(Terrain):
+    """Horizontal ground at height z0 [m]."""
+
+    z0: float = 0.0
+
+    def __post_init__(self):
+        _finite("z0", self.z0, "Flat")
+
+    def height(self, x, y):
+        x = np.asarray(x, dtype=float)
+        return np.broadcast_to(self.z0, np.broadcast_shapes(x.shape, np.shape(y))).copy()
+
+    def normal(self, x, y):
+        shape = np.broadcast_shapes(np.shape(x), np.shape(y))
+        n = np.zeros(shape + (3,))
+        n[..., 2] = 1.0
+        return n
+
+    def describe(self):
+        return {"kind": "flat", "z0": self.z0}
+
+
+@dataclass(frozen=True)
+class Slope(Terrain):
+    """Inclined plane: z = z0 + tan(angle) (x cos(uphill_yaw) + y sin(uphill_yaw)).
+
+    Attributes:
+        angle: slope angle [rad], |angle| < pi/2 (the seed's regolith has phi = 37.2°;
+            a rover cannot climb beyond it, but the surface itself accepts any angle).
+        uphill_yaw: heading of steepest ascent in the world x–y plane [rad].
+        z0: height at the origin [m].
+    """
+
+    angle: float
+    uphill_yaw: float = 0.0
+    z0: float = 0.0
+
+    def __post_init__(self):
+        a = _finite("angle", self.angle, "Slope")
+        _finite("uphill_yaw", self.uphill_yaw, "Slope")
+        _finite("z0", self.z0, "Slope")
+        if not abs(a) < math.pi / 2:
+            raise ParameterError("angle", self.angle, "|angle| < pi/2 [rad]", "Slope")
+
+    @property
+    def gradient(self) -> tuple[float, float]:
+        t = math.tan(self.angle)
+        return t * math.cos(self.uphill_yaw), t * math.sin(self.uphill_yaw)
+
+    def height(self, x, y):
+        gx, gy = self.gradient
+        return self.z0 + gx * np.asarray(x, dtype=float) + gy * np.asarray(y, dtype=float)
+
+    def normal(self, x, y):
+        gx, gy = self.gradient
+        shape = np.broadcast_shapes(np.shape(x), np.shape(y))
+        n = np.empty(shape + (3,))
+        inv = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
+        n[..., 0] = -gx * inv
+        n[..., 1] = -gy * inv
+        n[..., 2] = inv
+        return n
+
+    def describe(self):
+        return {"kind": "slope", "angle_deg": math.degrees(self.angle),
+                "uphill_yaw_deg": math.degrees(self.uphill_yaw), "z0": self.z0}
+
+
+@dataclass(frozen=True)
+class HeightMap(Terrain):
+    """Heights on a regular grid, bilinear in between.
+
+    Attributes:
+        heights: (nx, ny) array, heights[i, j] at (x0 + i dx, y0 + j dy) [m].
+        dx, dy: grid spacing [m], > 0.
+        x0, y0: position of node (0, 0) [m].
+    """
+
+    heights: np.ndarray
+    dx: float
+    dy: float
+    x0: float = 0.0
+    y0: float = 0.0
+    _h: np.ndarray = field(init=False, repr=False, compare=False)
+
+    def __post_init__(self):
+        h = np.array(self.heights, dtype=float)
+        if h.ndim != 2 or h.shape[0] < 2 or h.shape[1] < 2:
+            raise ParameterError("heights", f"shape {h.shape}", "a 2-D array of at least 2 x 2 nodes", "HeightMap")
+        if not np.isfinite(h).all():
+            raise ParameterError("heights", "non-finite entries", "finite heights [m]", "HeightMap")
+        for name in ("dx", "dy"):
+            if not _finite(name, getattr(self, name), "HeightMap") > 0.0:
+                raise ParameterError(name, getattr(self, name), "> 0 [m]", "HeightMap")
+        _finite("x0", self.x0, "HeightMap")
+        _finite("y0", self.y0, "HeightMap")
+        h.setflags(write=False)
+        object.__setattr__(self, "_h", h)
+
+    def _cell(self, x, y):
+        nx, ny = self._h.shape
+        u = np.clip((np.asarray(x, dtype=float) - self.x0) / self.dx, 0.0, nx - 1.0)
+        w = np.clip((np.asarray(y, dtype=float) - self.y0) / self.dy, 0.0, ny - 1.0)
+        i = np.minimum(np.floor(u).astype(int), nx - 2)
+        j = np.minimum(np.floor(w).astype(int), ny - 2)
+        return i, j, u - i, w - j
+
+    def height(self, x, y):
+        i, j, fu, fw = self._cell(x, y)
+        h = self._h
+        return ((1 - fu) * (1 - fw) * h[i, j] + fu * (1 - fw) * h[i + 1, j]
+                + (1 - fu) * fw * h[i, j + 1] + fu * fw * h[i + 1, j + 1])
+
+    def normal(self, x, y):
+        x = np.asarray(x, dtype=float)
+        y = np.asarray(y, dtype=float)
+        i, j, fu, fw = self._cell(x, y)
+        h = self._h
+        nx, ny = h.shape
+        # gradient of the bilinear patch; zero along an axis where the point is clamped
+        inside_x = ((x - self.x0) >= 0.0) & ((x - self.x0) <= (nx - 1) * self.dx)
+        inside_y = ((y - self.y0) >= 0.0) & ((y - self.y0) <= (ny - 1) * self.dy)
+        gx = ((1 - fw) * (h[i + 1, j] - h[i, j]) + fw * (h[i + 1, j + 1] - h[i, j + 1])) / self.dx * inside_x
+        gy = ((1 - fu) * (h[i, j + 1] - h[i, j]) + fu * (h[i + 1, j + 1] - h[i + 1, j])) / self.dy * inside_y
+        inv = 1.0 / np.sqrt(1.0 + gx * gx + gy * gy)
+        return np.stack([-gx * inv, -gy * inv, inv], axis=-1)
+
+    def describe(self):
+        return {"kind": "heightmap", "shape": list(self._h.shape), "dx": self.dx, "dy": self.dy,
+                "x0": self.x0, "y0": self.y0, "min": float(self._h.min()), "max": float(self._h.max())}
+
+
+def contact_geometry(terrain: Terrain, centers: np.ndarray, radius) -> tuple[np.ndarray, np.ndarray]:
+    """Sinkage h (W,) [m] and unit normals n (W, 3) for wheel centres (W, 3) [m].
+
+    h = r - (p_z - height(p_x, p_y)) n_z: r minus the distance from the centre to the
+    tangent plane at the point below it (h <= 0: off the ground).
+    """
+    centers = np.asarray(centers, dtype=float)
+    n = terrain.normal(centers[:, 0], centers[:, 1])
+    d = (centers[:, 2] - terrain.height(centers[:, 0], centers[:, 1])) * n[:, 2]
+    return np.asarray(radius, dtype=float) - d, n
+
+
+def parse_terrain(spec) -> Terrain:
+    """A Terrain from a Terrain, None (flat), "flat", "slope:<deg>[:<uphill_yaw_deg>]"."""
+    if spec is None:
+        return Flat()
+    if isinstance(spec, Terrain):
+        return spec
+    if isinstance(spec, str):
+        parts = spec.split(":")
+        try:
+            if parts[0] == "flat" and len(parts) <= 2:
+                return Flat(float(parts[1]) if len(parts) == 2 else 0.0)
+            if parts[0] == "slope" and 2 <= len(parts) <= 3:
+                yaw = math.radians(float(parts[2])) if len(parts) == 3 else 0.0
+                return Slope(math.radians(float(parts[1])), yaw)
+        except ValueError:
+            pass
+    raise ParameterError("terrain", spec, "a Terrain, None, 'flat[:z0]' or 'slope:<deg>[:<uphill_yaw_deg>]'", "parse_terrain")
