@@ -42,7 +42,8 @@ def resolve_runner(path: str):
     try:
         return getattr(module, attr)
     except AttributeError:
-        names = [n for n in dir(module) if callable(getattr(module, n)) and not n.startswith("_")]
+        names = [n for n, f in vars(module).items() if not n.startswith("_")
+                 and callable(f) and getattr(f, "__module__", None) == module_name]
         raise UnknownNameError(f"function in {module_name}", attr, names) from None
 
 

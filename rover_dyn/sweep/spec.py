@@ -404,9 +404,12 @@ class SweepSpec:
             try:
                 params.replace(**overrides)
             except ParameterError as exc:
-                pname = "soil.phi_deg" if exc.field == "phi" and "soil.phi_deg" in varied else f"soil.{exc.field}"
-                raise SpecError(where(pname) if pname in varied else f"soil.{exc.field}",
-                                exc.value, exc.valid, f"soil {soil!r}") from None
+                pname, value = f"soil.{exc.field}", exc.value
+                if exc.field == "phi" and "soil.phi_deg" in run.params:
+                    pname, value = "soil.phi_deg", run.params["soil.phi_deg"]
+                    exc.valid = "0 < soil.phi_deg < 90 [deg]"
+                raise SpecError(where(pname) if pname in varied else pname,
+                                value, exc.valid, f"soil {soil!r}") from None
 
     # ----------------------------------------------------------------- identity
     def to_dict(self) -> dict:
@@ -419,7 +422,12 @@ class SweepSpec:
         }
 
     def to_json(self) -> str:
-        return json.dumps(self.to_dict(), sort_keys=True, separators=(",", ":"))
+        """Canonical JSON: mapping keys sorted, except the order of the grid and random
+        parameters, which decides the run order and so is kept (as lists of pairs)."""
+        d = self.to_dict()
+        d["grid"] = [[p.name, p.to_dict()] for p in self.grid]
+        d["random"] = [["samples", self.samples]] + [[p.name, p.to_dict()] for p in self.random]
+        return json.dumps(d, sort_keys=True, separators=(",", ":"))
 
     @property
     def digest(self) -> str:

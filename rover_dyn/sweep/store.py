@@ -106,7 +106,7 @@ class SweepStore:
                     + [_quote(p) for p in parameters] + [_quote(m) for m in metrics])
                 meta = {
                     "schema_version": str(SCHEMA_VERSION),
-                    "spec": spec.to_json(),
+                    "spec": json.dumps(spec.to_dict()),   # as written: the order of grid keys matters
                     "spec_sha256": spec.digest,
                     "n_runs": str(spec.n_runs),
                     "rover_dyn_version": package_version(),
@@ -232,12 +232,9 @@ def read_table(out_dir) -> list[tuple]:
     path = Path(out_dir) / DB_NAME
     conn = SweepStore.connect(path)
     try:
-        meta = dict(conn.execute("SELECT key, value FROM meta"))
-        spec = json.loads(meta["spec"])
-        params = list(spec.get("grid", {})) + [k for k in spec.get("random", {}) if k != "samples"]
-        store = SweepStore(path, conn, params, spec["metrics"])
-        return store.table()
+        columns = [r[1] for r in conn.execute("PRAGMA table_info(runs)")]
+        keep = [c for c in columns if c not in CIRCUMSTANCE_COLUMNS]
+        sql = f"SELECT {', '.join(_quote(c) for c in keep)} FROM runs ORDER BY run_index"
+        return [tuple(r) for r in conn.execute(sql)]
     finally:
         conn.close()
-
-

@@ -1,0 +1,197 @@
+"""Sweep specs: parsing, deterministic draws, and bad specs rejected before any run."""
+from __future__ import annotations
+
+import copy
+import math
+
+import numpy as np
+import pytest
+
+from rover_dyn import cli
+from rover_dyn.errors import ParameterError, RoverDynError, UnknownNameError
+from rover_dyn.sweep import load_spec, run_sweep
+from rover_dyn.sweep.spec import SweepSpec, apply_parameters, resolve_soil
+
+SPEC = {
+    "name": "t",
+    "seed": 3,
+    "base": {"soil": "jfr2007", "duration_s": 2.0, "dt": 0.01, "wheel_speed_rad_s": 0.4},
+    "grid": {"steer_deg": [0, 15], "slope_deg": {"start": 0, "stop": 20, "num": 3}},
+    "random": {"samples": 2,
+               "soil.c": {"dist": "uniform", "low": 500, "high": 1200},
+               "soil.phi_deg": {"dist": "normal", "mean": 35, "std": 3, "low": 30, "high": 40}},
+    "metrics": ["final_x_m", "stuck"],
+    "runner": "rover_dyn.sweep.runner:synthetic_run",
+}
+
+
+def spec_with(**changes):
+    d = copy.deepcopy(SPEC)
+    for path, value in changes.items():
+        keys = path.split("__")
+        target = d
+        for k in keys[:-1]:
+            target = target[k]
+        if value is KeyError:
+            del target[keys[-1]]
+        else:
+            target[keys[-1]] = value
+    return d
+
+
+def test_runs_are_grid_times_samples_first_key_slowest():
+    spec = load_spec(SPEC)
+    runs = spec.runs()
+    assert spec.n_runs == len(runs) == 2 * 3 * 2
+    assert [r.index for r in runs] == list(range(12))
+    assert [r.params["steer_deg"] for r in runs] == [0] * 6 + [15] * 6
+    assert [r.params["slope_deg"] for r in runs[:6]] == [0.0, 0.0, 10.0, 10.0, 20.0, 20.0]
+    assert all(500 <= r.params["soil.c"] <= 1200 for r in runs)
+    assert all(30 <= r.params["soil.phi_deg"] <= 40 for r in runs)
+
+
+def test_draws_depend_only_on_seed_index_and_name():
+    a = load_spec(SPEC).runs()
+    assert [r.params for r in a] == [r.params for r in load_spec(SPEC).runs()]
+    # Another random parameter, or another grid, leaves a run's draw of soil.c unchanged.
+    more = copy.deepcopy(SPEC)
+    more["random"]["soil.k_phi"] = {"dist": "loguniform", "low": 4e5, "high": 2e6}
+    b = load_spec(more).runs()
+    assert [r.params["soil.c"] for r in a] == [r.params["soil.c"] for r in b]
+    c = load_spec(spec_with(seed=4)).runs()
+    assert [r.params["soil.c"] for r in a] != [r.params["soil.c"] for r in c]
+    # and the draws are different from run to run
+    assert len({r.params["soil.c"] for r in a}) == len(a)
+
+
+def test_uniform_draws_have_the_right_distribution():
+    d = {"base": {"soil": "jfr2007"}, "seed": 1, "runner": SPEC["runner"],
+         "random": {"samples": 4000, "soil.c": {"dist": "uniform", "low": 0, "high": 1000}}}
+    c = np.array([r.params["soil.c"] for r in load_spec(d).runs()])
+    assert abs(c.mean() - 500) < 3 * 1000 / math.sqrt(12 * 4000)
+    assert abs(c.std() - 1000 / math.sqrt(12)) < 10
+
+
+def test_yaml_toml_and_dict_give_the_same_spec(tmp_path):
+    yaml_text = """
+name: t
+seed: 3
+base: {soil: jfr2007, duration_s: 2.0, dt: 0.01, wheel_speed_rad_s: 0.4}
+grid:
+  steer_deg: [0, 15]
+  slope_deg: {start: 0, stop: 20, num: 3}
+random:
+  samples: 2
+  soil.c: {dist: uniform, low: 500, high: 1200}
+  soil.phi_deg: {dist: normal, mean: 35, std: 3, low: 30, high: 40}
+metrics: [final_x_m, stuck]
+runner: "rover_dyn.sweep.runner:synthetic_run"
+"""
+    toml_text = """
+name = "t"
+seed = 3
+metrics = ["final_x_m", "stuck"]
+runner = "rover_dyn.sweep.runner:synthetic_run"
+[base]
+soil = "jfr2007"
+duration_s = 2.0
+dt = 0.01
+wheel_speed_rad_s = 0.4
+[grid]
+steer_deg = [0, 15]
+slope_deg = {start = 0, stop = 20, num = 3}
+[random]
+samples = 2
+"soil.c" = {dist = "uniform", low = 500, high = 1200}
+"soil.phi_deg" = {dist = "normal", mean = 35, std = 3, low = 30, high = 40}
+"""
+    (tmp_path / "s.yaml").write_text(yaml_text)
+    (tmp_path / "s.toml").write_text(toml_text)
+    digests = {load_spec(tmp_path / "s.yaml").digest, load_spec(tmp_path / "s.toml").digest,
+               load_spec(SPEC).digest}
+    assert len(digests) == 1
+
+
+def test_soil_overrides_apply_to_the_preset():
+    run = load_spec(SPEC).runs()[5]
+    inputs = apply_parameters(SPEC["base"], run.params)
+    soil = resolve_soil(inputs)
+    assert soil.c == run.params["soil.c"]
+    assert soil.phi == pytest.approx(math.radians(run.params["soil.phi_deg"]))
+    assert soil.k_phi == resolve_soil({"soil": "jfr2007"}).k_phi
+
+
+# ---------------------------------------------------------------- bad specs
+BAD = [
+    # (changes, error type, text the message must contain)
+    ({"grid__stere_deg": [1, 2]}, UnknownNameError, "stere_deg"),
+    ({"random__soil.cohesion": {"dist": "uniform", "low": 0, "high": 1}}, UnknownNameError, "soil.cohesion"),
+    ({"base__wheel_sped": 0.4}, UnknownNameError, "wheel_sped"),
+    ({"grid__steer_deg": []}, ParameterError, "grid.steer_deg"),
+    ({"grid__slope_deg": {"start": 0, "stop": 10, "num": 0}}, ParameterError, "grid.slope_deg.num"),
+    ({"random__soil.c": {"dist": "uniform", "low": 5, "high": 5}}, ParameterError, "random.soil.c.high"),
+    ({"random__samples": 0}, ParameterError, "random.samples"),
+    ({"base__duration_s": -1.0}, ParameterError, "base.duration_s"),
+    ({"grid__duration_s": [2.0, -3.0]}, ParameterError, "grid.duration_s (run 2)"),
+    ({"base__dt": 0.0}, ParameterError, "base.dt"),
+    ({"base__soil": "mud"}, UnknownNameError, "mud"),
+    ({"grid__soil": ["jfr2007", "quicksand"]}, UnknownNameError, "quicksand"),
+    ({"random__soil.phi_deg": {"dist": "uniform", "low": 80, "high": 95}}, ParameterError, "random.soil.phi_deg"),
+    ({"metrics": ["final_x_m", "wheelies"]}, UnknownNameError, "wheelies"),
+    ({"random__soil.c": {"dist": "gaussian", "mean": 1}}, UnknownNameError, "gaussian"),
+    ({"runner": "rover_dyn.sweep.runner:no_such_runner"}, UnknownNameError, "no_such_runner"),
+    ({"colour": "red"}, UnknownNameError, "colour"),
+]
+
+
+@pytest.mark.parametrize("changes,error,text", BAD, ids=[t for _, _, t in BAD])
+def test_bad_spec_fails_before_any_run_naming_the_entry(tmp_path, changes, error, text):
+    d = copy.deepcopy(SPEC)
+    for path, value in changes.items():
+        keys = path.split("__")
+        target = d
+        for k in keys[:-1]:
+            target = target.setdefault(k, {})
+        target[keys[-1]] = value
+    with pytest.raises(error) as info:
+        run_sweep(d, tmp_path / "out", workers=0, progress=False, report=False)
+    assert isinstance(info.value, RoverDynError)
+    assert text in str(info.value)
+    # nothing ran: the database (created before the first run) does not exist
+    assert not (tmp_path / "out" / "sweep.sqlite").exists(), "a database was created for a bad spec"
+
+
+def test_cli_rejects_bad_spec_with_exit_2_and_the_entry(tmp_path, capsys):
+    import yaml
+
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(spec_with(base__duration_s=-5.0)))
+    rc = cli.main(["sweep", str(path), "--out", str(tmp_path / "out"), "--workers", "0", "--no-progress"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert "base.duration_s = -5.0" in err and "> 0" in err
+    assert not (tmp_path / "out").exists()
+
+
+def test_missing_spec_file_and_bad_extension(tmp_path):
+    with pytest.raises(ParameterError, match="SPEC"):
+        load_spec(tmp_path / "nope.yaml")
+    (tmp_path / "s.json").write_text("{}")
+    with pytest.raises(ParameterError, match=r"\.yaml, \.yml or \.toml"):
+        load_spec(tmp_path / "s.json")
+
+
+def test_spec_object_round_trips():
+    spec = load_spec(SPEC)
+    again = SweepSpec.from_dict(spec.to_dict())
+    assert again.digest == spec.digest
+    assert [r.params for r in again.runs()] == [r.params for r in spec.runs()]
+
+
+def test_grid_order_is_part_of_the_spec_identity():
+    swapped = copy.deepcopy(SPEC)
+    swapped["grid"] = dict(reversed(list(SPEC["grid"].items())))
+    assert load_spec(swapped).digest != load_spec(SPEC).digest
+    reordered_base = copy.deepcopy(SPEC)
+    reordered_base["base"] = dict(reversed(list(SPEC["base"].items())))
+    assert load_spec(reordered_base).digest == load_spec(SPEC).digest

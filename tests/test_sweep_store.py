@@ -1,0 +1,208 @@
+"""The sweep's SQLite store: one row per run, failures recorded, resume, SIGKILL, CSV.
+
+The runs here use the closed-form stand-in runner (``synthetic_run``), which sleeps a
+little: these tests are about the machinery, not the physics.
+"""
+from __future__ import annotations
+
+import copy
+import csv
+import os
+import signal
+import sqlite3
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+import yaml
+
+from rover_dyn.sweep import SweepDirectoryError, load_spec, read_table, run_sweep
+from rover_dyn.sweep.store import SweepStore
+
+SPEC = {
+    "name": "store-test",
+    "seed": 5,
+    "base": {"soil": "jfr2007", "duration_s": 3.0, "dt": 0.01, "wheel_speed_rad_s": 0.4},
+    "grid": {"steer_deg": [0, 10, 20, 30], "slope_deg": [0, 15, 36]},
+    "random": {"samples": 2, "soil.c": {"dist": "uniform", "low": 500, "high": 1200}},
+    "metrics": ["final_x_m", "final_y_m", "turning_radius_m", "mean_slip", "stuck"],
+    "runner": "rover_dyn.sweep.runner:synthetic_run",
+    "runner_options": {"sleep_s": 0.0},
+}
+
+
+def spec(sleep_s=0.0, **changes):
+    d = copy.deepcopy(SPEC)
+    d["runner_options"]["sleep_s"] = sleep_s
+    d.update(changes)
+    return d
+
+
+def flaky_runner(base, params):
+    """Raises a plain Python error (not a rover_dyn one) for one steering angle."""
+    if params["steer_deg"] == 20:
+        raise ZeroDivisionError("planted failure at steer_deg = 20")
+    from rover_dyn.sweep.runner import synthetic_run
+    return synthetic_run(base, params)
+
+
+def db(out) -> sqlite3.Connection:
+    return sqlite3.connect(Path(out) / "sweep.sqlite")
+
+
+def test_one_row_per_run_spec_and_version_recorded(tmp_path):
+    s = run_sweep(spec(), tmp_path, workers=0, progress=False, report=False)
+    assert (s.n_runs, s.ran, s.skipped) == (24, 24, 0)
+    conn = db(tmp_path)
+    assert conn.execute("SELECT count(*), count(DISTINCT run_index), min(run_index), max(run_index) FROM runs"
+                        ).fetchone() == (24, 24, 0, 23)
+    meta = dict(conn.execute("SELECT key, value FROM meta"))
+    assert meta["rover_dyn_version"] == "0.1.0"
+    assert load_spec(spec()).digest == meta["spec_sha256"]
+    assert load_spec(yaml.safe_load(meta["spec"])).digest == meta["spec_sha256"]
+    assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
+    # parameters and metrics are real columns, queryable in SQL, parameters exactly the spec's
+    runs = load_spec(spec()).runs()
+    got = conn.execute('SELECT steer_deg, slope_deg, "soil.c" FROM runs ORDER BY run_index').fetchall()
+    assert got == [(r.params["steer_deg"], r.params["slope_deg"], r.params["soil.c"]) for r in runs]
+    assert conn.execute("SELECT count(*) FROM runs WHERE stuck = 1").fetchone()[0] > 0
+
+
+def test_failing_runs_are_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    d = spec(runner="test_sweep_store:flaky_runner", runner_options={})
+    d["grid"]["dt"] = [0.01, 0.1]  # 0.1 s > synthetic max_dt: DivergenceError
+    s = run_sweep(d, tmp_path, workers=0, progress=False, report=False)
+    assert s.ran == s.n_runs == 48
+    rows = {r[0]: r[1:] for r in db(tmp_path).execute(
+        "SELECT run_index, status, error_type, error_message, steer_deg, dt, final_x_m FROM runs")}
+    assert len(rows) == 48
+    for status, etype, msg, steer, dt, x in rows.values():
+        if steer == 20:
+            assert (status, etype) == ("failed", "ZeroDivisionError") and "planted" in msg and x is None
+        elif dt == 0.1:
+            assert (status, etype) == ("failed", "DivergenceError") and "dt" in msg
+        else:
+            assert status == "ok" and etype is None and x is not None
+    assert s.failed == 12 + 18  # steer 20: 3 slopes x 2 dt x 2 draws; dt 0.1: 3 x 3 x 2
+    # failed runs are finished: a re-run skips them, --retry-failed runs them again
+    again = run_sweep(d, tmp_path, workers=0, progress=False, report=False)
+    assert (again.ran, again.skipped) == (0, 48)
+    retry = run_sweep(d, tmp_path, workers=0, progress=False, report=False, retry_failed=True)
+    assert (retry.ran, retry.skipped) == (30, 18)
+
+
+def test_resume_runs_only_the_missing_runs(tmp_path):
+    full = tmp_path / "full"
+    run_sweep(spec(), full, workers=0, progress=False, report=False)
+    part = tmp_path / "part"
+    run_sweep(spec(), part, workers=0, progress=False, report=False)
+    conn = db(part)
+    kept = dict(conn.execute("SELECT run_index, finished_at FROM runs WHERE run_index % 3 = 0"))
+    conn.execute("DELETE FROM runs WHERE run_index % 3 != 0")
+    conn.commit()
+    conn.close()
+    s = run_sweep(spec(), part, workers=2, progress=False, report=False)
+    assert (s.skipped, s.ran) == (8, 16)
+    assert dict(db(part).execute("SELECT run_index, finished_at FROM runs WHERE run_index % 3 = 0")) == kept
+    assert read_table(part) == read_table(full)
+
+
+def test_another_spec_in_the_same_directory_is_refused(tmp_path):
+    run_sweep(spec(), tmp_path, workers=0, progress=False, report=False)
+    with pytest.raises(SweepDirectoryError, match="another spec"):
+        run_sweep(spec(seed=6), tmp_path, workers=0, progress=False, report=False)
+
+
+def test_local_processes_equal_in_process_bit_for_bit(tmp_path):
+    run_sweep(spec(), tmp_path / "a", workers=0, progress=False, report=False)
+    run_sweep(spec(), tmp_path / "b", workers=2, progress=False, report=False)
+    a, b = read_table(tmp_path / "a"), read_table(tmp_path / "b")
+    assert a == b and len(a) == 24
+    workers = {r[0] for r in db(tmp_path / "b").execute("SELECT worker FROM runs")}
+    assert len(workers) == 2 and str(os.getpid()) not in " ".join(workers)
+
+
+def test_report_writes_csv_summary_and_plots(tmp_path, capsys):
+    run_sweep(spec(), tmp_path, workers=0, progress=False, report=True)
+    out = capsys.readouterr().out
+    assert "24/24 runs recorded, 24 ok, 0 failed" in out and "final_x_m" in out
+    with open(tmp_path / "results.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert len(rows) == 24
+    table = {r[0]: r for r in db(tmp_path).execute("SELECT run_index, \"soil.c\", final_x_m FROM runs")}
+    for r in rows:  # floats written exactly
+        i = int(r["run_index"])
+        assert float(r["soil.c"]) == table[i][1] and float(r["final_x_m"]) == table[i][2]
+    plots = sorted(p.name for p in (tmp_path / "plots").iterdir())
+    assert plots == ["metrics_vs_slope_deg.png", "metrics_vs_soil_c.png", "metrics_vs_steer_deg.png",
+                     "stuck_envelope.png"]
+    assert all((tmp_path / "plots" / p).stat().st_size > 5000 for p in plots)
+    assert not list(tmp_path.rglob("*.tmp"))
+
+
+def _start_sweep(spec_path, out, workers=2):
+    return subprocess.Popen(
+        [sys.executable, "-m", "rover_dyn.sweep", str(spec_path), "--out", str(out),
+         "--workers", str(workers), "--no-progress"],
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+
+
+def _rows_now(out) -> int:
+    path = Path(out) / "sweep.sqlite"
+    if not path.exists():
+        return 0
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
+        try:
+            return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
+        finally:
+            conn.close()
+    except sqlite3.OperationalError:  # tables not created yet
+        return 0
+
+
+@pytest.mark.parametrize("kill_after", [3, 13])
+def test_sigkill_part_way_then_resume_loses_and_duplicates_nothing(tmp_path, kill_after):
+    d = spec(sleep_s=0.12)
+    spec_path = tmp_path / "spec.yaml"
+    spec_path.write_text(yaml.safe_dump(d, sort_keys=False))  # key order is run order
+    out = tmp_path / "killed"
+    proc = _start_sweep(spec_path, out)
+    deadline = time.monotonic() + 60
+    while _rows_now(out) < kill_after:
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline, "the sweep made no progress"
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)  # the coordinator and its worker processes
+    proc.wait(timeout=10)
+    assert proc.returncode == -signal.SIGKILL
+
+    conn = db(out)
+    assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    before = dict(conn.execute("SELECT run_index, finished_at FROM runs"))
+    conn.close()
+    assert kill_after <= len(before) < 24, "killed too late to test anything"
+
+    s = run_sweep(spec_path, out, workers=2, progress=False, report=False)
+    assert (s.skipped, s.ran) == (len(before), 24 - len(before))
+    conn = db(out)
+    assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    assert conn.execute("SELECT count(*), count(DISTINCT run_index) FROM runs").fetchone() == (24, 24)
+    after = dict(conn.execute("SELECT run_index, finished_at FROM runs"))
+    assert {i: after[i] for i in before} == before, "a run finished before the kill was redone"
+
+    reference = tmp_path / "uninterrupted"
+    run_sweep(d, reference, workers=0, progress=False, report=False)
+    assert read_table(out) == read_table(reference)
+
+
+def test_store_refuses_duplicates(tmp_path):
+    sp = load_spec(spec())
+    with SweepStore.open(tmp_path, sp) as store:
+        rec = {"run_index": 0, "status": "ok", "metrics": {"final_x_m": 1.0}}
+        assert store.record(rec, sp.runs()[0].params) is True
+        assert store.record(dict(rec, metrics={"final_x_m": 2.0}), sp.runs()[0].params) is False
+        assert store.rows()[0]["final_x_m"] == 1.0 and len(store.rows()) == 1
