@@ -32,8 +32,10 @@ Choices made explicit:
   Its moments put each side-wall element at x = r sin th, half-way down the submerged
   depth h(th) below the undisturbed surface.
 * Quadrature: Gauss–Legendre on [th_r, th_m] and [th_m, th_f] separately (the stress
-  has a kink at th_m), each with a quadratic change of variable that clusters nodes at
-  the end where sigma -> 0 like (distance)^n, so n < 1 converges fast too.
+  has a kink at th_m), and, when braking, also split where j_x changes sign (tau_x has a
+  kink there; found by safeguarded Newton on the pieces where j_x is monotone). The
+  segments touching th_f and th_r use a quadratic change of variable that clusters nodes
+  where sigma -> 0 like (distance)^n, so n < 1 converges fast too.
   ``N_NODES`` per segment meets 0.1 % against a converged reference (tests).
 * h <= 0: the wheel is off the ground and every output is 0. h >= r is an error.
 """
@@ -171,7 +173,37 @@ class WheelForces:
 # The kernel (numba). One wheel at a time; the wrappers loop over the batch.
 # --------------------------------------------------------------------------------------
 
-@numba.njit(cache=True, fastmath=False, inline="always")
+@numba.njit(cache=True, inline="always")
+def _gx(th, th_f, sin_f, kappa):
+    """Shear displacement j_x / r_s (eq. 9 with kappa = v_x / (r omega))."""
+    return (th_f - th) - kappa * (sin_f - math.sin(th))
+
+
+@numba.njit(cache=True)
+def _jx_root(lo, hi, th_f, sin_f, kappa, g_lo, g_hi):
+    """The root of j_x on [lo, hi] where it changes sign (j_x monotone there): safeguarded Newton."""
+    a, b = lo, hi
+    ga = g_lo
+    x = 0.5 * (a + b)
+    for _ in range(60):
+        gx = _gx(x, th_f, sin_f, kappa)
+        if gx == 0.0:
+            return x
+        if (gx > 0.0) == (ga > 0.0):
+            a, ga = x, gx
+        else:
+            b = x
+        d = -1.0 + kappa * math.cos(x)
+        xn = x - gx / d if d != 0.0 else 0.5 * (a + b)
+        if not (a < xn < b):
+            xn = 0.5 * (a + b)
+        if abs(xn - x) < 1e-15 * (1.0 + abs(x)):
+            return xn
+        x = xn
+    return x
+
+
+@numba.njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
 def _one_wheel(p, s, beta, h, u, wq, out, k):
     for m in range(N_OUT):
         out[k, m] = 0.0
@@ -182,8 +214,7 @@ def _one_wheel(p, s, beta, h, u, wq, out, k):
     r_s = p[P_RS]
     c = p[P_C]
     tanphi = p[P_TANPHI]
-    abs_s = abs(s)
-    n = p[P_N] + p[P_N1] * abs_s
+    n = p[P_N] + p[P_N1] * abs(s)
     K = (p[P_KC] / b + p[P_KPHI]) * r**n            # [Pa] (eq. 7 with r^n)
     # contact angles
     th_f = math.acos(1.0 - h / r)                     # entry angle
@@ -204,10 +235,55 @@ def _one_wheel(p, s, beta, h, u, wq, out, k):
     k_x = p[P_KX0] + p[P_KX1] * abs_b
     k_y = p[P_KY0] + p[P_KY1] * abs_b
     n_is_one = n == 1.0
-    # bulldozing pieces
     D1 = p[P_D1]
     D2 = p[P_D2]
     gam = p[P_GAMMA]
+    # Breakpoints: th_r, th_m, th_f and, when braking (kappa > 1), the interior zeros of
+    # j_x (tau_x changes sign there: a kink that Gauss quadrature must not straddle).
+    # j_x is monotone between th_r, -acos(1/kappa), acos(1/kappa), th_f.
+    n_bp = 0
+    bp0 = th_r
+    bp1 = th_f
+    bp2 = th_f
+    if kappa > 1.0 and kappa < 1e11:
+        crit = math.acos(1.0 / kappa)
+        lo = th_r
+        for piece in range(3):
+            if piece == 0:
+                hi = -crit
+            elif piece == 1:
+                hi = crit
+            else:
+                hi = th_f
+            if hi > th_f:
+                hi = th_f
+            if hi <= lo:
+                continue
+            g_lo = _gx(lo, th_f, sin_f, kappa)
+            if hi == th_f:  # j_x(th_f) = 0: use the sign just inside
+                g_hi = 1.0 - kappa * cos_f
+            else:
+                g_hi = _gx(hi, th_f, sin_f, kappa)
+            if g_lo * g_hi < 0.0:
+                root = _jx_root(lo, hi, th_f, sin_f, kappa, g_lo, g_hi)
+                if n_bp == 0:
+                    bp1 = root
+                else:
+                    bp2 = root
+                n_bp += 1
+            lo = hi
+    # segment ends, sorted: th_r < ... < th_f
+    e0 = th_r
+    e1 = th_m
+    e2 = bp1 if n_bp >= 1 else th_f
+    e3 = bp2 if n_bp >= 2 else th_f
+    # sort e1, e2, e3 (th_m among the roots)
+    if e2 < e1:
+        e1, e2 = e2, e1
+    if e3 < e2:
+        e2, e3 = e3, e2
+        if e2 < e1:
+            e1, e2 = e2, e1
     ix = 0.0   # ∫ tau_x cos - sigma sin
     iz = 0.0   # ∫ tau_x sin + sigma cos
     it = 0.0   # ∫ tau_x
@@ -218,22 +294,39 @@ def _one_wheel(p, s, beta, h, u, wq, out, k):
     ismx = 0.0
     ismz = 0.0
     nq = u.shape[0]
-    for seg in range(2):
-        if seg == 0:   # front: th = th_f - (th_f - th_m) u^2
-            a = th_f
-            span = th_f - th_m
-        else:          # rear:  th = th_r + (th_m - th_r) u^2
-            a = th_r
-            span = -(th_m - th_r)
-        if span == 0.0:
+    for seg in range(4):
+        if seg == 0:
+            lo, hi = e0, e1
+        elif seg == 1:
+            lo, hi = e1, e2
+        elif seg == 2:
+            lo, hi = e2, e3
+        else:
+            lo, hi = e3, th_f
+        span = hi - lo
+        if span <= 0.0:
             continue
+        front = 0.5 * (lo + hi) >= th_m
+        # node map: cluster (quadratically) at the end where sigma -> 0
+        mode = 0
+        if hi == th_f:
+            mode = 1
+        elif lo == th_r:
+            mode = -1
         for q in range(nq):
             uu = u[q]
-            th = a - span * uu * uu
-            dth = 2.0 * abs(span) * uu * wq[q]
+            if mode == 1:
+                th = hi - span * uu * uu
+                dth = 2.0 * span * uu * wq[q]
+            elif mode == -1:
+                th = lo + span * uu * uu
+                dth = 2.0 * span * uu * wq[q]
+            else:
+                th = lo + span * uu
+                dth = span * wq[q]
             cth = math.cos(th)
             sth = math.sin(th)
-            if seg == 0:
+            if front:
                 base = cth - cos_f
             else:
                 th_eq = th_f - (th - th_r) / (th_m - th_r) * (th_f - th_m)
@@ -317,7 +410,13 @@ def _raise_bad_input(code, k, s, beta, h, r):
     raise ParameterError("h", float(h[k]), f"h < r = {r} [m] (sinkage deeper than the radius)", f"wheel {k}")
 
 
+def _is_flat(a, n):
+    return type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 1 and a.shape[0] == n and a.flags.c_contiguous
+
+
 def _as_batch(s, beta, h):
+    if type(s) is np.ndarray and _is_flat(s, s.shape[0] if s.ndim == 1 else -1) and _is_flat(beta, s.shape[0]) and _is_flat(h, s.shape[0]):
+        return s, beta, h  # fast path: the dynamics and benchmarks pass flat float64 arrays
     s = np.atleast_1d(np.asarray(s, dtype=np.float64))
     beta = np.atleast_1d(np.asarray(beta, dtype=np.float64))
     h = np.atleast_1d(np.asarray(h, dtype=np.float64))
@@ -354,6 +453,32 @@ def wheel_forces(model: ContactModel, s, beta, h) -> WheelForces:
 # independent transcription checked against the kernel in the tests).
 # --------------------------------------------------------------------------------------
 
+def _jx_roots_numpy(th_r, th_f, sin_f, kappa):
+    """Interior sign changes of j_x (braking), vectorised bisection on its monotone pieces.
+    Returns two arrays of roots, th_f where there is none."""
+    g = lambda th: (th_f - th) - kappa * (sin_f - np.sin(th))
+    braking = (kappa > 1.0) & (kappa < 1e11)
+    crit = np.arccos(1.0 / np.where(braking, kappa, 1.0))
+    ends = [th_r, np.minimum(-crit, th_f), np.minimum(crit, th_f), th_f]
+    roots = []
+    for lo, hi in zip(ends[:-1], ends[1:]):
+        lo = np.minimum(lo, hi)
+        g_lo = g(lo)
+        g_hi = np.where(hi == th_f, 1.0 - kappa * np.cos(th_f), g(hi))
+        has = braking & (hi > lo) & (g_lo * g_hi < 0.0)
+        a, b = lo.copy(), hi.copy()
+        for _ in range(80):
+            mid = 0.5 * (a + b)
+            same = (g(mid) > 0.0) == (g_lo > 0.0)
+            a = np.where(same, mid, a)
+            b = np.where(same, b, mid)
+        roots.append(np.where(has, 0.5 * (a + b), np.nan))
+    roots = np.sort(np.stack(roots, axis=-1), axis=-1)  # NaN last
+    r1 = np.where(np.isnan(roots[..., 0]), th_f, roots[..., 0])
+    r2 = np.where(np.isnan(roots[..., 1]), th_f, roots[..., 1])
+    return r1, r2
+
+
 def wheel_forces_numpy(model: ContactModel, s, beta, h) -> np.ndarray:
     """Same equations and quadrature as :func:`wheel_forces_array`, written with NumPy
     broadcasting over (wheels, nodes). Returns the same (W, 8) array."""
@@ -369,15 +494,28 @@ def wheel_forces_numpy(model: ContactModel, s, beta, h) -> np.ndarray:
     th_f = np.arccos(1.0 - hh / r)
     th_r = -np.arccos(1.0 - p[P_LAM] * hh / r)
     th_m = (p[P_A0] + p[P_A1] * ss) * th_f
-    with np.errstate(divide="ignore"):
-        kappa = np.where(ss >= 0.0, 1.0 - ss, 1.0 / np.maximum(1.0 + ss, 1e-12))
+    kappa = np.where(ss >= 0.0, 1.0 - ss, np.where(ss > -1.0 + 1e-12, 1.0 / np.maximum(1.0 + ss, 1e-300), 1e12))
     ab = np.abs(beta)[:, None]
-    tan_b = np.where(np.cos(ab) > 1e-12, np.tan(np.minimum(ab, np.pi / 2 - 1e-15)), 1e12)
+    tan_b = np.where(np.cos(ab) > 1e-12, np.sin(ab) / np.maximum(np.cos(ab), 1e-300), 1e12)
     k_x = p[P_KX0] + p[P_KX1] * ab
     k_y = p[P_KY0] + p[P_KY1] * ab
     cos_f, sin_f = np.cos(th_f), np.sin(th_f)
+    root1, root2 = _jx_roots_numpy(th_r, th_f, sin_f, kappa)
+    ends = np.sort(np.concatenate([th_r, th_m, root1, root2, th_f], axis=1), axis=1)
 
-    def integrate(th, dth, sig):
+    acc = 0.0
+    for seg in range(4):
+        lo, hi = ends[:, seg:seg + 1], ends[:, seg + 1:seg + 2]
+        span = hi - lo
+        at_front = hi == th_f
+        at_rear = (lo == th_r) & ~at_front
+        th = np.where(at_front, hi - span * u**2, np.where(at_rear, lo + span * u**2, lo + span * u))
+        dth = np.where(at_front | at_rear, 2.0 * span * u * wq, span * wq)
+        front = 0.5 * (lo + hi) >= th_m
+        with np.errstate(invalid="ignore", divide="ignore"):
+            th_eq = th_f - (th - th_r) / (th_m - th_r) * (th_f - th_m)
+        base = np.where(front, np.cos(th) - cos_f, np.cos(th_eq) - cos_f)
+        sig = K * np.clip(np.nan_to_num(base), 0.0, None) ** n
         tmax = c + sig * tanphi
         jx = r_s * ((th_f - th) - kappa * (sin_f - np.sin(th)))
         tx = np.sign(jx) * tmax * (1.0 - np.exp(-np.abs(jx) / k_x))
@@ -389,22 +527,7 @@ def wheel_forces_numpy(model: ContactModel, s, beta, h) -> np.ndarray:
         dfs = rb * (r - hth * cth)
         rows = [tx * cth - sig * sth, tx * sth + sig * cth, tx, ty, ty * cth, ty * sth,
                 dfs, (r * cos_f + 0.5 * hth) * dfs, r * sth * dfs]
-        return np.stack([np.sum(v * dth, axis=1) for v in rows], axis=1)
-
-    # front segment
-    span_f = th_f - th_m
-    th = th_f - span_f * u**2
-    dth = 2.0 * np.abs(span_f) * u * wq
-    sig = K * np.clip(np.cos(th) - cos_f, 0.0, None) ** n
-    acc = integrate(th, dth, sig)
-    # rear segment
-    span_r = th_m - th_r
-    th = th_r + span_r * u**2
-    dth = 2.0 * np.abs(span_r) * u * wq
-    with np.errstate(invalid="ignore", divide="ignore"):
-        th_eq = np.where(span_r > 0, th_f - (th - th_r) / np.where(span_r > 0, span_r, 1.0) * (th_f - th_m), th_f)
-    sig = K * np.clip(np.cos(th_eq) - cos_f, 0.0, None) ** n
-    acc = acc + integrate(th, dth, sig)
+        acc = acc + np.stack([np.sum(np.where(span > 0, v * dth, 0.0), axis=1) for v in rows], axis=1)
     ix, iz, it, iu, imx, imz, isb, ismx, ismz = acc.T
     area = r * b
     sgn = np.where(beta >= 0.0, 1.0, -1.0)
