@@ -1,0 +1,156 @@
+"""Reading single-wheel test-bed measurements (CSV) with validation.
+
+Canonical columns (SI; angles in degrees as the column name says):
+
+| column          | required | meaning |
+|-----------------|----------|---------|
+| slip            | yes      | slip ratio s in [-1, 1] |
+| slip_angle_deg  | no (0)   | slip angle beta [deg] |
+| load_N          | yes      | vertical load W [N] |
+| Fx_N            | channel  | drawbar pull / traction along the heading [N] |
+| Fy_N            | channel  | side force, positive opposing the lateral slip [N] |
+| Fz_N            | channel  | vertical force [N] |
+| sinkage_m       | channel  | sinkage [m] |
+| T_Nm            | channel  | wheel torque [N m] |
+| <ch>_std_<unit> | no       | per-row standard deviation of a channel, e.g. Fx_std_N |
+
+Aliases accepted (roverdevkit's file): drawbar_pull_N -> Fx_N, torque_Nm -> T_Nm.
+At least one force/torque channel is required. Errors name the column and the row
+(1-based data row, as a spreadsheet shows it after the header).
+"""
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from .errors import DataError
+
+CHANNELS = ("Fx_N", "Fy_N", "Fz_N", "sinkage_m", "T_Nm")
+ALIASES = {"drawbar_pull_N": "Fx_N", "torque_Nm": "T_Nm"}
+STD_COLUMNS = {"Fx_N": "Fx_std_N", "Fy_N": "Fy_std_N", "Fz_N": "Fz_std_N",
+               "sinkage_m": "sinkage_std_m", "T_Nm": "T_std_Nm"}
+
+
+@dataclass
+class WheelData:
+    """Measured single-wheel data: inputs (slip, slip_angle [rad], load [N]), channels with
+    optional per-row std, and the raw text columns (e.g. wheel, source) for grouping."""
+
+    slip: np.ndarray
+    slip_angle: np.ndarray
+    load: np.ndarray
+    channels: dict[str, np.ndarray]
+    std: dict[str, np.ndarray] = field(default_factory=dict)
+    text: dict[str, list[str]] = field(default_factory=dict)
+    numeric: dict[str, np.ndarray] = field(default_factory=dict)
+    path: str = ""
+
+    def __len__(self) -> int:
+        return int(self.slip.shape[0])
+
+    def subset(self, mask) -> "WheelData":
+        mask = np.asarray(mask)
+        idx = np.flatnonzero(mask) if mask.dtype == bool else mask
+        return WheelData(self.slip[idx], self.slip_angle[idx], self.load[idx],
+                         {k: v[idx] for k, v in self.channels.items()},
+                         {k: v[idx] for k, v in self.std.items()},
+                         {k: [v[i] for i in idx] for k, v in self.text.items()},
+                         {k: v[idx] for k, v in self.numeric.items()}, self.path)
+
+
+def _parse_float(text: str, column: str, row: int) -> float:
+    try:
+        value = float(text)
+    except (TypeError, ValueError):
+        raise DataError(f"column {column!r}, row {row}: {text!r} is not a number") from None
+    if not math.isfinite(value):
+        raise DataError(f"column {column!r}, row {row}: value {text!r} is not finite (NaN/inf)")
+    return value
+
+
+def load_wheel_data(path, require_channels=(), rows=None) -> WheelData:
+    """Read and validate a single-wheel CSV. ``rows``: optional predicate on the raw row dict
+    (e.g. select one wheel type) applied before validation."""
+    path = Path(path)
+    if not path.exists():
+        raise DataError(f"{path}: no such file")
+    with open(path, newline="") as fh:
+        reader = csv.DictReader(fh)
+        if reader.fieldnames is None:
+            raise DataError(f"{path}: empty file (no header)")
+        header = [ALIASES.get(h.strip(), h.strip()) for h in reader.fieldnames]
+        raw_rows = []
+        for raw in reader:
+            raw_rows.append({ALIASES.get(k.strip(), k.strip()): (v.strip() if isinstance(v, str) else v)
+                             for k, v in raw.items() if k is not None})
+    if rows is not None:
+        raw_rows = [r for r in raw_rows if rows(r)]
+    for col in ("slip", "load_N"):
+        if col not in header:
+            raise DataError(f"{path}: missing required column {col!r} (columns: {', '.join(header)})")
+    present = [c for c in CHANNELS if c in header]
+    if not present:
+        raise DataError(f"{path}: no measurement channel; need at least one of {', '.join(CHANNELS)}")
+    for c in require_channels:
+        if c not in header:
+            raise DataError(f"{path}: missing required column {c!r} (columns: {', '.join(header)})")
+    if not raw_rows:
+        raise DataError(f"{path}: no data rows")
+
+    def column(name, optional_empty=False):
+        vals = []
+        for i, r in enumerate(raw_rows, start=1):
+            txt = r.get(name, "")
+            if optional_empty and (txt is None or txt == ""):
+                vals.append(np.nan)
+                continue
+            if txt is None or txt == "":
+                raise DataError(f"{path}: column {name!r}, row {i}: empty value")
+            vals.append(_parse_float(txt, name, i))
+        return np.array(vals, dtype=float)
+
+    slip = column("slip")
+    bad = np.flatnonzero((slip < -1.0) | (slip > 1.0))
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(f"{path}: column 'slip', row {i + 1}: {slip[i]} is outside [-1, 1]")
+    beta = np.radians(column("slip_angle_deg")) if "slip_angle_deg" in header else np.zeros_like(slip)
+    bad = np.flatnonzero(np.abs(beta) > math.pi / 2 + 1e-12)
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(f"{path}: column 'slip_angle_deg', row {i + 1}: {np.degrees(beta[i])} is outside [-90, 90]")
+    load = column("load_N")
+    bad = np.flatnonzero(load <= 0.0)
+    if bad.size:
+        i = int(bad[0])
+        raise DataError(f"{path}: column 'load_N', row {i + 1}: {load[i]} must be > 0")
+    channels, std = {}, {}
+    for c in present:
+        # a channel may be partly empty (e.g. torque not reported): kept as NaN, masked later
+        v = column(c, optional_empty=True)
+        if np.isnan(v).all():
+            continue
+        channels[c] = v
+        sc = STD_COLUMNS[c]
+        if sc in header:
+            sv = column(sc, optional_empty=True)
+            bad = np.flatnonzero(sv < 0)
+            if bad.size:
+                raise DataError(f"{path}: column {sc!r}, row {int(bad[0]) + 1}: negative standard deviation")
+            std[c] = sv
+    if not channels:
+        raise DataError(f"{path}: every measurement channel is empty")
+    text, numeric = {}, {}
+    for h in header:
+        if h in channels or h in ("slip", "slip_angle_deg", "load_N") or h in STD_COLUMNS.values():
+            continue
+        vals = [r.get(h, "") for r in raw_rows]
+        try:
+            numeric[h] = np.array([float(v) for v in vals])
+        except (TypeError, ValueError):
+            text[h] = vals
+    return WheelData(slip, beta, load, channels, std, text, numeric, str(path))
