@@ -206,3 +206,31 @@ def test_store_refuses_duplicates(tmp_path):
         assert store.record(rec, sp.runs()[0].params) is True
         assert store.record(dict(rec, metrics={"final_x_m": 2.0}), sp.runs()[0].params) is False
         assert store.rows()[0]["final_x_m"] == 1.0 and len(store.rows()) == 1
+
+
+def suicidal_runner(base, params, marker_dir, always=False):
+    """SIGKILLs its own worker process at steer_deg = 10 (once, or every time)."""
+    marker = Path(marker_dir) / f"killed-{params['steer_deg']}-{params['slope_deg']}-{params['soil.c']}"
+    if params["steer_deg"] == 10 and (always or not marker.exists()):
+        marker.touch()
+        os.kill(os.getpid(), signal.SIGKILL)
+    from rover_dyn.sweep.runner import synthetic_run
+    return synthetic_run(base, params)
+
+
+@pytest.mark.parametrize("always", [False, True])
+def test_a_local_worker_process_that_dies_is_replaced(tmp_path, monkeypatch, always):
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    d = spec(runner="test_sweep_store:suicidal_runner",
+             runner_options={"marker_dir": str(tmp_path), "always": always})
+    s = run_sweep(d, tmp_path / "out", workers=2, progress=False, report=False)
+    assert s.ran == s.n_runs == 24
+    rows = db(tmp_path / "out").execute("SELECT status, error_type, steer_deg FROM runs").fetchall()
+    crashed = [r for r in rows if r[0] != "ok"]
+    if always:  # the six runs at steer 10 are recorded as crashes, the others are fine
+        assert sorted(crashed) == [("failed", "WorkerCrash", 10)] * 6
+    else:       # each crash was a one-off: redone, all ok, same table as a clean run
+        assert crashed == []
+        run_sweep(spec(), tmp_path / "clean", workers=0, progress=False, report=False)
+        clean = [r[:4] + r[5:] for r in read_table(tmp_path / "clean")]  # all but the version
+        assert [r[:4] + r[5:] for r in read_table(tmp_path / "out")] == clean

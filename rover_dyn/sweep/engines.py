@@ -7,8 +7,9 @@ holds decides a run's inputs: those are fixed by the spec before any run starts.
 
 * :func:`run_local`: a pool of ``workers`` processes (forkserver: each a fresh fork of a
   clean process, not of the coordinator). A worker process that dies (segfault, OOM
-  kill) breaks the pool: it is restarted and the runs in flight are redone; a run in
-  flight at :data:`CRASH_LIMIT` crashes is recorded as failed (``WorkerCrash``).
+  kill) breaks the pool: the runs then in flight are redone one by one, each alone in a
+  new process, so that a crash names its run; a run whose process dies
+  :data:`CRASH_LIMIT` times alone is recorded as failed (``WorkerCrash``), the others go on.
   ``workers=0`` runs everything in the coordinating process (for debugging).
 * :func:`run_dask`: a ``distributed.Client`` connected to a running ``dask scheduler``.
   The scheduler re-runs the tasks of a worker that dies on the other workers; a task
@@ -53,43 +54,64 @@ def run_local(runs, runner: str, options: dict, workers: int):
     pending = list(reversed(runs))   # pop() from the end keeps index order
     crashes: dict[int, int] = {}
     while pending:
-        pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
-        in_flight: dict[cf.Future, tuple] = {}
-        broken = finished = False
-        try:
-            while pending or in_flight:
-                # Keep every worker busy plus one queued: few runs are in flight at a crash.
-                while pending and len(in_flight) < workers + 1:
-                    run = pending.pop()
-                    in_flight[pool.submit(execute, runner, options, *run)] = run
-                done, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
-                for fut in done:
-                    if isinstance(fut.exception(), cf.process.BrokenProcessPool):
-                        broken = True
-                        continue
-                    del in_flight[fut]
-                    yield fut.result()
-                if broken:
-                    break
-            finished = True
-        finally:
-            if finished or broken:
-                pool.shutdown(wait=True, cancel_futures=True)
-            else:  # interrupted (or the consumer stopped): do not leave runs computing
-                pool.shutdown(wait=False, cancel_futures=True)
-                for proc in list((getattr(pool, "_processes", None) or {}).values()):
-                    proc.terminate()
-        if broken:
-            for fut, run in in_flight.items():
-                if fut.done() and fut.exception() is None:
-                    yield fut.result()  # finished before the pool broke
-                    continue
+        # Normal service; if a worker process dies, the runs in flight are suspects.
+        suspects = yield from _pool_pass(ctx, workers, pending, runner, options)
+        # Quarantine: each suspect alone in a one-process pool, so a crash names its run.
+        while suspects:
+            run = suspects.pop()
+            culprit = yield from _pool_pass(ctx, 1, [run], runner, options)
+            if culprit:
                 crashes[run[0]] = crashes.get(run[0], 0) + 1
                 if crashes[run[0]] >= CRASH_LIMIT:
-                    yield _crash_record(run[0], f"a worker process died while running this run "
-                                                f"({crashes[run[0]]} times)")
+                    yield _crash_record(run[0], f"the worker process died (killed or crashed) while "
+                                                f"running this run alone, {crashes[run[0]]} times")
                 else:
-                    pending.append(run)
+                    suspects.append(run)
+
+
+def _pool_pass(ctx, workers, pending, runner, options):
+    """Run ``pending`` (popped from the end) in a fresh pool of ``workers`` processes,
+    yielding records, until done or a worker process dies; return the runs then in
+    flight (the suspects; empty when all went well)."""
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    in_flight: dict[cf.Future, tuple] = {}
+    broken = finished = False
+    try:
+        while pending or in_flight:
+            # Keep every worker busy plus one queued: few runs are in flight at a crash.
+            while pending and len(in_flight) < workers + 1:
+                try:
+                    fut = pool.submit(execute, runner, options, *pending[-1])
+                except cf.process.BrokenProcessPool:
+                    broken = True
+                    break
+                in_flight[fut] = pending.pop()
+            if broken:
+                break
+            done, _ = cf.wait(in_flight, return_when=cf.FIRST_COMPLETED)
+            for fut in done:
+                if isinstance(fut.exception(), cf.process.BrokenProcessPool):
+                    broken = True
+                    continue
+                del in_flight[fut]
+                yield fut.result()
+            if broken:
+                break
+        finished = True
+    finally:
+        if finished or broken:
+            pool.shutdown(wait=True, cancel_futures=True)
+        else:  # interrupted (or the consumer stopped): do not leave runs computing
+            pool.shutdown(wait=False, cancel_futures=True)
+            for proc in list((getattr(pool, "_processes", None) or {}).values()):
+                proc.terminate()
+    suspects = []
+    for fut, run in in_flight.items():
+        if fut.done() and fut.exception() is None:
+            yield fut.result()  # finished before the pool broke
+        else:
+            suspects.append(run)
+    return suspects
 
 
 def _scheduler_address(address: str) -> dict:
