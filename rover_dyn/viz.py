@@ -69,10 +69,13 @@ class ViewerServerError(RoverDynError, RuntimeError):
 
 def _require_meshcat():
     try:
-        import meshcat  # noqa: F401
-        import meshcat.animation  # noqa: F401
-        import meshcat.geometry  # noqa: F401
-        import meshcat.servers.zmqserver  # noqa: F401  (tornado, pyzmq)
+        import warnings
+        with warnings.catch_warnings():  # meshcat 0.3.2 imports pyzmq's deprecated ioloop
+            warnings.simplefilter("ignore", DeprecationWarning)
+            import meshcat  # noqa: F401
+            import meshcat.animation  # noqa: F401
+            import meshcat.geometry  # noqa: F401
+            import meshcat.servers.zmqserver  # noqa: F401  (tornado, pyzmq)
     except ImportError as exc:
         raise ViewerUnavailableError("meshcat (with tornado and pyzmq)", exc) from exc
     return meshcat
@@ -197,60 +200,79 @@ TERRAIN_KINDS = ("flat", "slope", "heightmap")
 def terrain_height_function(terrain):
     """Return ``h(x, y) -> z`` [m] (NumPy arrays in and out) for a terrain.
 
-    ``terrain`` may be None or "flat" (z = 0), an object with a ``height(x, y)`` method (a
-    ``rover_dyn.terrain`` object), or a description dict:
+    ``terrain`` may be:
 
-    - ``{"kind": "flat", "z0": 0.0}``
-    - ``{"kind": "slope", "angle": rad | "angle_deg": deg, "heading": rad, "z0": m}``:
-      a plane rising at ``angle`` towards the azimuth ``heading`` (0 = +x).
-    - ``{"kind": "heightmap", "x": (nx,), "y": (ny,), "z": (ny, nx)}``: bilinear grid.
+    - None (flat, z = 0), or an object with a ``height(x, y)`` method
+      (:class:`rover_dyn.terrain.Terrain`: Flat, Slope, HeightMap);
+    - a spec string as :func:`rover_dyn.terrain.parse_terrain` reads it:
+      ``"flat[:z0]"``, ``"slope:<deg>[:<uphill_yaw_deg>]"``;
+    - a description dict, as ``Terrain.describe()`` writes into ``Trajectory.meta``:
+      ``{"kind": "flat", "z0": m}``;
+      ``{"kind": "slope", "angle_deg" | "angle": ..., "uphill_yaw_deg" | "uphill_yaw": ..., "z0": m}``
+      (a plane rising at the slope angle towards the azimuth uphill_yaw, 0 = +x);
+      ``{"kind": "heightmap", "heights": (nx, ny), "dx": m, "dy": m, "x0": m, "y0": m}``
+      (the fields of ``HeightMap``; a description without ``heights`` cannot be drawn).
     """
     if terrain is None:
         return lambda x, y: np.zeros(np.broadcast(x, y).shape)
     height = getattr(terrain, "height", None)
     if callable(height):
         def h(x, y):
-            try:
-                z = np.asarray(height(x, y), dtype=float)
-                if z.shape == np.broadcast(x, y).shape:
-                    return z
-            except (TypeError, ValueError):
-                pass
-            return np.vectorize(lambda a, b: float(height(a, b)))(x, y)
+            z = np.asarray(height(np.asarray(x, float), np.asarray(y, float)), dtype=float)
+            if z.shape != np.broadcast(x, y).shape:  # a scalar-only height function
+                z = np.vectorize(lambda a, b: float(height(a, b)))(x, y)
+            return z
         return h
     if isinstance(terrain, str):
+        if ":" in terrain:
+            try:
+                from .terrain import parse_terrain
+            except ImportError as exc:
+                raise DataError(f"terrain spec {terrain!r} needs rover_dyn.terrain ({exc})") from exc
+            return terrain_height_function(parse_terrain(terrain))
         terrain = {"kind": terrain}
     if not isinstance(terrain, dict):
-        raise DataError(f"terrain must be None, a kind name, a description dict or an object "
+        raise DataError(f"terrain must be None, a spec string, a description dict or an object "
                         f"with height(x, y); got {type(terrain).__name__}")
     kind = str(terrain.get("kind", terrain.get("type", "flat"))).lower()
     z0 = float(terrain.get("z0", 0.0))
     if kind == "flat":
         return lambda x, y: np.full(np.broadcast(x, y).shape, z0)
     if kind == "slope":
-        if "angle" in terrain:
-            angle = float(terrain["angle"])
-        elif "angle_deg" in terrain:
-            angle = math.radians(float(terrain["angle_deg"]))
-        else:
-            raise DataError("slope terrain needs 'angle' [rad] or 'angle_deg' [deg]")
+        angle = _angle(terrain, "angle", "slope terrain", required=True)
         if not abs(angle) < math.pi / 2:
             raise ParameterError("angle", angle, "(-pi/2, pi/2) rad", "slope terrain")
-        heading = float(terrain.get("heading", terrain.get("direction", 0.0)))
-        gx, gy = math.tan(angle) * math.cos(heading), math.tan(angle) * math.sin(heading)
-        return lambda x, y: z0 + gx * np.asarray(x) + gy * np.asarray(y)
+        yaw = _angle(terrain, "uphill_yaw", "slope terrain", required=False)
+        gx, gy = math.tan(angle) * math.cos(yaw), math.tan(angle) * math.sin(yaw)
+        return lambda x, y: z0 + gx * np.asarray(x, float) + gy * np.asarray(y, float)
     if kind == "heightmap":
+        if "heights" not in terrain:
+            raise DataError("the heightmap description has no 'heights' (Terrain.describe() "
+                            "keeps only its shape), so it cannot be drawn; pass the HeightMap "
+                            "itself: terrain=HeightMap(...)")
+        heights = np.asarray(terrain["heights"], dtype=float)
         try:
-            gx = np.asarray(terrain["x"], dtype=float)
-            gy = np.asarray(terrain["y"], dtype=float)
-            gz = np.asarray(terrain["z"], dtype=float)
+            dx, dy = float(terrain["dx"]), float(terrain["dy"])
         except KeyError as exc:
-            raise DataError(f"heightmap terrain needs 'x', 'y' and 'z'; missing {exc}") from None
-        if gz.shape != (gy.size, gx.size):
-            raise DataError(f"heightmap z must have shape (len(y), len(x)) = ({gy.size}, "
-                            f"{gx.size}); got {gz.shape}")
-        return lambda x, y: z0 + _bilinear(gx, gy, gz, np.asarray(x, float), np.asarray(y, float))
+            raise DataError(f"heightmap description needs 'dx' and 'dy' [m]; missing {exc}") from None
+        if heights.ndim != 2 or min(heights.shape) < 2 or not (dx > 0 and dy > 0):
+            raise DataError(f"heightmap needs heights (nx, ny) with nx, ny >= 2 and dx, dy > 0; "
+                            f"got shape {heights.shape}, dx={dx}, dy={dy}")
+        gx = float(terrain.get("x0", 0.0)) + dx * np.arange(heights.shape[0])
+        gy = float(terrain.get("y0", 0.0)) + dy * np.arange(heights.shape[1])
+        return lambda x, y: _bilinear(gx, gy, heights.T, np.asarray(x, float), np.asarray(y, float))
     raise UnknownNameError("terrain kind", kind, TERRAIN_KINDS)
+
+
+def _angle(desc: dict, name: str, context: str, required: bool) -> float:
+    """Angle ``name`` [rad] from a description holding ``name`` [rad] or ``name_deg`` [deg]."""
+    if name in desc:
+        return float(desc[name])
+    if f"{name}_deg" in desc:
+        return math.radians(float(desc[f"{name}_deg"]))
+    if required:
+        raise DataError(f"{context} needs '{name}' [rad] or '{name}_deg' [deg]")
+    return 0.0
 
 
 def _bilinear(gx, gy, gz, x, y):
@@ -543,8 +565,13 @@ def scene_paths(html: str) -> list[str]:
 # The robot and the scene
 # --------------------------------------------------------------------------------------
 
-def load_rover_visuals(urdf):
-    """Pinocchio model (free-flyer root, as in a Trajectory's ``q``) and visual model of a URDF."""
+def load_rover_visuals(urdf, nq: int | None = None):
+    """Pinocchio model (free-flyer root, as in a Trajectory's ``q``) and visual model of a URDF.
+
+    nq: the configuration size of the trajectory. When the full model differs (the rollout
+    used a model with locked joints, see :func:`rover_dyn.vehicle.load_vehicle`), the joints
+    that :mod:`rover_dyn.vehicle` locks are locked here too, at their neutral value.
+    """
     pin, _ = _require_pin_visualizer()
     urdf = Path(urdf)
     if not urdf.exists():
@@ -552,6 +579,15 @@ def load_rover_visuals(urdf):
     model = pin.buildModelFromUrdf(str(urdf), pin.JointModelFreeFlyer())
     visual_model = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL,
                                          package_dirs=[str(urdf.parent)])
+    if nq is not None and nq != model.nq:
+        try:
+            from .vehicle import load_vehicle
+            locked = list(load_vehicle(urdf).locked_joints)
+        except (ImportError, RoverDynError):
+            locked = []
+        if locked:
+            ids = [model.getJointId(j) for j in locked]
+            model, visual_model = pin.buildReducedModel(model, visual_model, ids, pin.neutral(model))
     return model, visual_model
 
 
@@ -593,7 +629,7 @@ class _Scene:
         self.traj = traj
         self.style = style or SceneStyle()
         self.compare = compare
-        self.model, self.visual_model = load_rover_visuals(urdf)
+        self.model, self.visual_model = load_rover_visuals(urdf, nq=int(np.shape(traj.q)[1]))
         _check_trajectory(traj, self.model)
         self.height = terrain_height_function(terrain)
         self.scales = _scales(traj, self.style)
@@ -1007,7 +1043,10 @@ class LiveView:
             terrain = terrain_from_meta(traj.meta)
         self.server = MeshcatServer(port)
         try:
-            self.vis = meshcat.Visualizer(zmq_url=self.server.zmq_url)
+            import contextlib
+            import io
+            with contextlib.redirect_stdout(io.StringIO()):  # meshcat prints the URL itself
+                self.vis = meshcat.Visualizer(zmq_url=self.server.zmq_url)
             self.scene = _Scene(self.vis, urdf, traj, terrain, style, compare)
             self.scene.draw()
         except BaseException:

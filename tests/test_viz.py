@@ -1,0 +1,344 @@
+"""Viewer tests without a browser: the scene, the replay, the export, the server, the CLI.
+
+The browser tests (tests/test_viz_browser.py) check that the page actually draws.
+"""
+from __future__ import annotations
+
+import base64
+import copy
+import math
+import re
+import sys
+import time
+import xml.etree.ElementTree as ET
+
+import numpy as np
+import pytest
+
+from conftest import ROVER4_URDF, synthetic_rover4_trajectory
+from rover_dyn import cli, viz
+from rover_dyn.errors import DataError, ParameterError, UnknownNameError
+
+pytest.importorskip("meshcat")
+
+
+def _commands(html: str) -> list[bytes]:
+    return [base64.b64decode(b) for b in
+            re.findall(r"data:application/octet-binary;base64,([A-Za-z0-9+/=]+)", html)]
+
+
+def _decoded(html: str) -> list[dict]:
+    import umsgpack
+    return [umsgpack.unpackb(c) for c in _commands(html)]
+
+
+def _visual_links(urdf) -> list[str]:
+    return [link.get("name") for link in ET.parse(urdf).getroot().iter("link")
+            if link.find("visual") is not None]
+
+
+# --- replay: keyframes, timing, content -------------------------------------------------
+
+def test_keyframes_of_13_s_at_60_fps_pick_the_nearest_sample():
+    t = np.arange(0.0, 13.0 + 5e-4, 1e-3)
+    idx, tk = viz.keyframe_indices(t, 60.0)
+    assert len(idx) == 13 * 60 + 1
+    np.testing.assert_allclose(tk, np.arange(781) / 60.0, atol=1e-12)
+    assert np.all(np.abs(t[idx] - tk) <= 5e-4 + 1e-12)
+    assert idx[0] == 0 and idx[-1] == t.size - 1
+
+
+def test_keyframes_reject_bad_input():
+    with pytest.raises(ParameterError, match="fps"):
+        viz.keyframe_indices(np.arange(3.0), 0.0)
+    with pytest.raises(DataError, match="decrease"):
+        viz.keyframe_indices(np.array([0.0, 1.0, 0.5]), 60.0)
+
+
+def test_replay_of_13_s_writes_fast_with_60_fps_keyframes(viz_trajectory, tmp_path):
+    """A 13 s rollout at 1 ms (13 001 samples) becomes 781 keyframes; writing the HTML takes
+    well under a second once warm (the rollout of those 13 001 steps takes far longer)."""
+    viz.write_html(viz_trajectory, tmp_path / "warm.html")  # imports, first-use costs
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        out = viz.write_html(viz_trajectory, tmp_path / "replay.html")
+        times.append(time.perf_counter() - t0)
+    median = float(np.median(times))
+    print(f"viz.write_html 13 s trajectory ({viz_trajectory.n_samples} samples, 781 keyframes): "
+          f"{median:.3f} s median of 3, {out.stat().st_size / 1e6:.1f} MB")
+    assert median < 3.0
+    (anim,) = [c for c in _decoded(out.read_text()) if c["type"] == "set_animation"]
+    clips = {a["path"]: a["clip"] for a in anim["animations"]}
+    assert all(c["fps"] == 60.0 for c in clips.values())
+    for clip in clips.values():
+        for track in clip["tracks"]:
+            assert len(track["keys"]) == 781
+            assert track["keys"][-1]["time"] == 780
+    assert anim["options"] == {"play": True, "repetitions": 0}
+
+
+def test_html_replay_is_self_contained(viz_short_trajectory, tmp_path):
+    html = viz.write_html(viz_short_trajectory, tmp_path / "r.html").read_text()
+    assert "new MeshCat.Viewer(" in html                          # the viewer is inlined
+    assert not re.search(r"<script[^>]+src=", html)               # nothing loaded from outside
+    assert not re.search(r"<link[^>]+href=", html)
+    assert "ws://" not in html.split("<script>")[-1]              # no server connection
+    assert len(_commands(html)) > 20
+
+
+def test_scene_holds_rover_links_terrain_trail_and_per_wheel_markers(viz_short_trajectory):
+    html = viz.replay_html(viz_short_trajectory, ROVER4_URDF)
+    paths = set(viz.scene_paths(html))
+    for link in _visual_links(ROVER4_URDF):
+        assert f"/meshcat/rover/visuals/{link}_0" in paths, link
+    for node in ("terrain", "trail"):
+        assert f"/meshcat/{node}" in paths
+    for w in viz_short_trajectory.wheel_names:
+        assert f"/meshcat/forces/{w}" in paths and f"/meshcat/sinkage/{w}" in paths
+        assert f"/meshcat/forces/{w}/<object>" in paths  # its colour track
+
+
+def _scene(traj, **kw):
+    import meshcat
+    rec = viz.SceneRecorder()
+    scene = viz._Scene(meshcat.Visualizer(window=rec), ROVER4_URDF, traj, **kw)
+    scene.draw()
+    return scene, rec
+
+
+def _clip(anim, path):
+    (key,) = [k for k in anim.clips if k.lower() == path]
+    return {name: np.array(tr.values) for name, tr in anim.clips[key].tracks.items()}
+
+
+def test_force_arrow_length_direction_and_colour(viz_short_trajectory):
+    traj = viz_short_trajectory
+    scene, _ = _scene(traj, style=viz.SceneStyle(force_scale=0.004))  # [m/N]
+    anim = scene.animation(fps=60.0)
+    idx, _ = viz.keyframe_indices(traj.t, 60.0)
+    arrow = _clip(anim, "/meshcat/forces/front_left")
+    force = traj.wrench[idx, 0, :3]
+    np.testing.assert_allclose(arrow["scale"][:, 2], 0.004 * np.linalg.norm(force, axis=1), rtol=1e-12)
+    np.testing.assert_allclose(arrow["position"], traj.wheel_center[idx, 0], atol=1e-12)
+    # the quaternion (x, y, z, w) turns the arrow's +z onto the force
+    import pinocchio as pin
+    for qv, f in zip(arrow["quaternion"][::20], force[::20]):
+        R = pin.Quaternion(qv[3], qv[0], qv[1], qv[2]).toRotationMatrix()
+        np.testing.assert_allclose(R[:, 2], f / np.linalg.norm(f), atol=1e-9)
+    colour = _clip(anim, "/meshcat/forces/front_left/<object>")["material.color"]
+    np.testing.assert_allclose(colour, viz._slip_colors(traj.slip[idx, 0]))
+    np.testing.assert_allclose(viz._slip_colors(np.array([0.0, 0.5, 1.0, -1.0])),
+                               [[0, 0.8, 0.1], [1, 0.8, 0.1], [1, 0, 0.1], [1, 0, 0.1]])
+
+
+def test_sinkage_disc_radius_is_proportional_and_zero_off_the_ground(viz_short_trajectory):
+    traj = copy.deepcopy(viz_short_trajectory)
+    traj.sinkage[:5, 1] = -0.02  # wheel lifted off
+    scene, _ = _scene(traj, style=viz.SceneStyle(sinkage_scale=10.0))  # [m/m]
+    anim = scene.animation(fps=60.0)
+    idx, _ = viz.keyframe_indices(traj.t, 60.0)
+    disc = _clip(anim, "/meshcat/sinkage/front_right")
+    expected = np.maximum(10.0 * np.clip(traj.sinkage[idx, 1], 0, None), 1e-4)
+    np.testing.assert_allclose(disc["scale"][:, 0], expected)
+    assert disc["scale"][0, 0] == pytest.approx(1e-4)
+
+
+def test_rover_keyframes_are_pinocchio_placements(viz_short_trajectory):
+    import pinocchio as pin
+    traj = viz_short_trajectory
+    scene, _ = _scene(traj)
+    anim = scene.animation(fps=60.0)
+    idx, _ = viz.keyframe_indices(traj.t, 60.0)
+    wheel = _clip(anim, "/meshcat/rover/visuals/front_left_wheel_0")
+    model, data = scene.model, scene.model.createData()
+    fid = model.getFrameId("front_left_wheel")
+    for f in (0, len(idx) // 2, len(idx) - 1):
+        pin.framesForwardKinematics(model, data, traj.q[idx[f]])
+        np.testing.assert_allclose(wheel["position"][f], data.oMf[fid].translation, atol=1e-9)
+    # the camera follows: the scene is shifted so that the base sits at the origin
+    shift = _clip(anim, "/meshcat")["position"]
+    np.testing.assert_allclose(shift[:, :2], -traj.q[idx, :2], atol=1e-12)
+
+
+# --- terrain --------------------------------------------------------------------------
+
+def test_terrain_descriptions_agree_with_rover_dyn_terrain():
+    terrain = pytest.importorskip("rover_dyn.terrain")
+    x, y = np.meshgrid(np.linspace(-2, 3, 7), np.linspace(-1, 2, 5))
+    slope = terrain.Slope(math.radians(12.0), math.radians(30.0), 0.1)
+    for desc in (slope, slope.describe(), "slope:12:30"):
+        z0 = 0.0 if isinstance(desc, str) else 0.1  # the spec string has no z0
+        np.testing.assert_allclose(viz.terrain_height_function(desc)(x, y),
+                                   slope.height(x, y) - 0.1 + z0, atol=1e-12)
+    hm = terrain.HeightMap(np.random.default_rng(0).random((5, 4)), 0.5, 0.4, -1.0, -0.5)
+    desc = {"kind": "heightmap", "heights": hm.heights, "dx": 0.5, "dy": 0.4, "x0": -1.0, "y0": -0.5}
+    for d in (hm, desc):
+        np.testing.assert_allclose(viz.terrain_height_function(d)(x, y), hm.height(x, y), atol=1e-12)
+    np.testing.assert_allclose(viz.terrain_height_function(None)(x, y), 0.0)
+    np.testing.assert_allclose(viz.terrain_height_function({"kind": "flat", "z0": 0.3})(x, y), 0.3)
+
+
+def test_terrain_errors_name_the_valid_options():
+    with pytest.raises(UnknownNameError, match="flat, heightmap, slope"):
+        viz.terrain_height_function({"kind": "moon"})
+    with pytest.raises(DataError, match="HeightMap"):
+        viz.terrain_height_function({"kind": "heightmap", "shape": [4, 4], "dx": 1, "dy": 1})
+    with pytest.raises(DataError, match="angle"):
+        viz.terrain_height_function({"kind": "slope"})
+
+
+def test_terrain_mesh_lies_on_the_slope(viz_short_trajectory):
+    import meshcat
+    import umsgpack
+    traj = viz_short_trajectory
+    rec = viz.SceneRecorder()
+    desc = {"kind": "slope", "angle_deg": 10.0, "uphill_yaw_deg": 90.0}
+    viz._Scene(meshcat.Visualizer(window=rec), ROVER4_URDF, traj, terrain=desc).draw()
+    from meshcat.servers.tree import find_node
+    obj = umsgpack.unpackb(find_node(rec.tree, ["meshcat", "terrain", ]).object)
+    pos = obj["object"]["geometries"][0]["data"]["attributes"]["position"]
+    v = np.frombuffer(pos["array"].data, dtype=np.float32).reshape(-1, 3)
+    np.testing.assert_allclose(v[:, 2], np.tan(np.radians(10.0)) * v[:, 1], atol=1e-5)
+    lo = traj.q[:, :2].min(axis=0) - viz.SceneStyle().terrain_margin
+    assert v[:, 0].min() <= lo[0] + 1e-5 and v[:, 1].min() <= lo[1] + 1e-5
+
+
+# --- comparison path -------------------------------------------------------------------
+
+def test_comparison_path_from_files_and_in_the_scene(viz_short_trajectory, tmp_path):
+    traj = viz_short_trajectory
+    pose = traj.base_pose_planar() + [0.0, 0.3, 0.0]
+    np.save(tmp_path / "bicycle.npy", np.column_stack([traj.t, pose]))
+    np.savetxt(tmp_path / "bicycle.csv", pose, delimiter=",", header="x,y,yaw", comments="")
+    from_npy = viz.load_comparison_path(tmp_path / "bicycle.npy")
+    from_csv = viz.load_comparison_path(tmp_path / "bicycle.csv")
+    np.testing.assert_allclose(from_npy.pose, pose)
+    np.testing.assert_allclose(from_npy.t, traj.t)
+    assert from_csv.t is None
+    np.testing.assert_allclose(from_csv.pose, pose)
+    scene, _ = _scene(traj, compare=from_npy)
+    body = _clip(scene.animation(), "/meshcat/compare/body")
+    idx, tk = viz.keyframe_indices(traj.t, 60.0)
+    np.testing.assert_allclose(body["position"][:, 1], np.interp(tk, traj.t, pose[:, 1]), atol=1e-12)
+    with pytest.raises(DataError, match="shape"):
+        viz.ComparisonPath(np.zeros((5, 2)))
+    with pytest.raises(UnknownNameError, match=".csv"):
+        (tmp_path / "p.txt").write_text("1,2,3\n")
+        viz.load_comparison_path(tmp_path / "p.txt")
+
+
+# --- errors ---------------------------------------------------------------------------
+
+def test_trajectory_of_another_model_is_rejected(viz_short_trajectory, tmp_path):
+    traj = synthetic_rover4_trajectory(duration=0.2, dt=0.01)
+    traj.q = traj.q[:, :-2]
+    with pytest.raises(DataError, match="URDF"):
+        viz.replay_html(traj, ROVER4_URDF)
+    with pytest.raises(DataError, match="does not exist"):
+        viz.replay_html(viz_short_trajectory, tmp_path / "nope.urdf")
+    traj = synthetic_rover4_trajectory(duration=0.2, dt=0.01)
+    traj.meta = {}
+    with pytest.raises(DataError, match="meta has no 'urdf'"):
+        viz.replay_html(traj)
+
+
+def test_missing_meshcat_says_how_to_install(monkeypatch, viz_short_trajectory):
+    monkeypatch.setitem(sys.modules, "meshcat", None)
+    with pytest.raises(viz.ViewerUnavailableError, match="pip install"):
+        viz.replay_html(viz_short_trajectory, ROVER4_URDF)
+    monkeypatch.setitem(sys.modules, "pinocchio.visualize", None)
+    with pytest.raises(viz.ViewerUnavailableError, match="pip install"):
+        viz._require_pin_visualizer()
+
+
+def test_style_is_validated():
+    with pytest.raises(ParameterError, match="force_scale"):
+        viz.SceneStyle(force_scale=-1.0)
+    with pytest.raises(ParameterError, match="terrain_cells"):
+        viz.SceneStyle(terrain_cells=1)
+
+
+# --- the server: localhost only, ports, and the export matches meshcat's own -------------
+
+def _listening_addresses(port: int) -> set[str]:
+    """Local addresses (hex, as in /proc/net/tcp{,6}) listening on ``port``."""
+    found = set()
+    for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+        try:
+            lines = open(table).read().splitlines()[1:]
+        except OSError:
+            continue
+        for line in lines:
+            local, state = line.split()[1], line.split()[3]
+            addr, p = local.split(":")
+            if state == "0A" and int(p, 16) == port:
+                found.add(addr)
+    return found
+
+
+def test_live_server_binds_127_0_0_1_only_and_a_taken_port_fails_clearly(viz_short_trajectory):
+    with viz.LiveView(viz_short_trajectory, ROVER4_URDF) as live:
+        port = live.server.port
+        assert live.url == f"http://127.0.0.1:{port}/static/"
+        assert _listening_addresses(port) == {"0100007F"}  # 127.0.0.1, nothing else
+        zmq_port = int(live.server.zmq_url.rsplit(":", 1)[1])
+        assert live.server.zmq_url.startswith("tcp://127.0.0.1:")
+        assert _listening_addresses(zmq_port) == {"0100007F"}
+        with pytest.raises(ParameterError, match=f"port {port} is taken"):
+            viz.MeshcatServer(port=port)
+        rc = cli.main(["view", "nonexistent.npz", "--urdf", str(ROVER4_URDF)])
+        assert rc == 2
+    assert live.server.proc.poll() is not None  # stopped on exit
+
+
+def test_port_is_validated():
+    with pytest.raises(ParameterError, match="port"):
+        viz.MeshcatServer(port=70000)
+
+
+class _Tee:
+    """A meshcat window that sends every command to two windows."""
+
+    def __init__(self, a, b):
+        self.a, self.b = a, b
+
+    def send(self, command):
+        self.a.send(command)
+        self.b.send(command)
+
+
+def test_recorder_export_matches_meshcat_servers_static_html(viz_short_trajectory):
+    """The same commands sent to meshcat's server and to SceneRecorder give the same static
+    export: the same commands and the same page around them (only the animation moved last)."""
+    import meshcat
+    traj = viz_short_trajectory
+    server = viz.MeshcatServer()
+    try:
+        live = meshcat.Visualizer(zmq_url=server.zmq_url)
+        rec = viz.SceneRecorder()
+        vis = meshcat.Visualizer(window=_Tee(live.window, rec))
+        scene = viz._Scene(vis, ROVER4_URDF, traj)
+        scene.draw()
+        vis.set_animation(scene.animation(), play=True, repetitions=0)
+        theirs, ours = live.static_html(), rec.get_scene()
+    finally:
+        server.close()
+    assert sorted(_commands(theirs)) == sorted(_commands(ours))
+    assert _decoded(ours)[-1]["type"] == "set_animation"
+    strip = lambda h: re.sub(r'fetch\("data:[^"]+"\)[^;]+;', "", h)  # noqa: E731
+    assert strip(theirs) == strip(ours)
+
+
+# --- CLI ----------------------------------------------------------------------------
+
+def test_cli_view_writes_html(viz_short_trajectory, tmp_path, capsys):
+    npz = viz_short_trajectory.save_npz(tmp_path / "run.npz")
+    out = tmp_path / "run.html"
+    assert cli.main(["view", str(npz), "--urdf", str(ROVER4_URDF), "--html", str(out)]) == 0
+    assert "121 keyframes at 60 fps" in capsys.readouterr().out
+    assert "/meshcat/rover/visuals/base_link_0" in viz.scene_paths(out.read_text())
+    # the URDF from the trajectory's meta (relative to the repository)
+    assert cli.main(["view", str(npz), "--html", str(out), "--fps", "30"]) == 0
+    assert cli.main(["view", str(tmp_path / "missing.npz"), "--html", str(out)]) == 2
+    assert "does not exist" in capsys.readouterr().err
