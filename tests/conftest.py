@@ -115,8 +115,11 @@ class Browser:
                     raise BrowserError(f"{method}: {reply['error']}")
                 return reply.get("result", {})
 
-    def open(self, url: str):
+    def open(self, url: str, timeout: float = 30.0):
+        """Navigate to ``url`` and wait until the document has loaded."""
         self.call("Page.navigate", session=True, url=url)
+        self.wait_for(f"document.readyState === 'complete' && location.href === {json.dumps(url)}",
+                      timeout=timeout)
 
     def evaluate(self, expression: str):
         result = self.call("Runtime.evaluate", session=True, expression=expression,
@@ -138,9 +141,16 @@ class Browser:
             time.sleep(poll)
         raise BrowserError(f"timed out after {timeout} s waiting for {expression!r}")
 
-    def screenshot(self) -> np.ndarray:
+    def screenshot(self, retries: int = 20) -> np.ndarray:
         from PIL import Image
-        data = self.call("Page.captureScreenshot", session=True, format="png")["data"]
+        for attempt in range(retries):
+            try:  # right after a navigation the page may still be swapping renderers
+                data = self.call("Page.captureScreenshot", session=True, format="png")["data"]
+                break
+            except BrowserError as exc:
+                if "Not attached" not in str(exc) or attempt == retries - 1:
+                    raise
+                time.sleep(0.1)
         with Image.open(io.BytesIO(base64.b64decode(data))) as im:
             return np.asarray(im.convert("RGB"))
 
