@@ -206,3 +206,59 @@ def parse_terrain(spec) -> Terrain:
         except ValueError:
             pass
     raise ParameterError("terrain", spec, "a Terrain, None, 'flat[:z0]' or 'slope:<deg>[:<uphill_yaw_deg>]'", "parse_terrain")
+
+
+# --------------------------------------------------------------------------------------
+# Compiled twin used inside the dynamics step (one wheel centre at a time).
+# --------------------------------------------------------------------------------------
+import numba  # noqa: E402
+
+KIND_PLANE, KIND_GRID = 0, 1
+
+
+def kernel_spec(terrain: Terrain) -> tuple[int, np.ndarray, np.ndarray]:
+    """(kind, params, grid) for :func:`height_normal_nb`.
+
+    Plane (Flat, Slope): params = (g_x, g_y, z0), z = z0 + g_x x + g_y y.
+    Grid (HeightMap): params = (x0, y0, dx, dy), grid = heights.
+    Other Terrain subclasses are not compiled: raise.
+    """
+    if isinstance(terrain, Flat):
+        return KIND_PLANE, np.array([0.0, 0.0, terrain.z0]), np.zeros((2, 2))
+    if isinstance(terrain, Slope):
+        gx, gy = terrain.gradient
+        return KIND_PLANE, np.array([gx, gy, terrain.z0]), np.zeros((2, 2))
+    if isinstance(terrain, HeightMap):
+        return KIND_GRID, np.array([terrain.x0, terrain.y0, terrain.dx, terrain.dy]), np.ascontiguousarray(terrain._h)
+    raise ParameterError("terrain", type(terrain).__name__, "Flat, Slope or HeightMap (compiled kinds)", "kernel_spec")
+
+
+@numba.njit(cache=True)
+def height_normal_nb(kind, par, grid, x, y):
+    """(height, n_x, n_y, n_z) at (x, y); same maths as the Python classes."""
+    if kind == 0:
+        gx = par[0]
+        gy = par[1]
+        hgt = par[2] + gx * x + gy * y
+    else:
+        nx = grid.shape[0]
+        ny = grid.shape[1]
+        ux = (x - par[0]) / par[2]
+        wy = (y - par[1]) / par[3]
+        inx = 1.0 if (ux >= 0.0 and ux <= nx - 1.0) else 0.0
+        iny = 1.0 if (wy >= 0.0 and wy <= ny - 1.0) else 0.0
+        u = min(max(ux, 0.0), nx - 1.0)
+        w = min(max(wy, 0.0), ny - 1.0)
+        i = min(int(math.floor(u)), nx - 2)
+        j = min(int(math.floor(w)), ny - 2)
+        fu = u - i
+        fw = w - j
+        h00 = grid[i, j]
+        h10 = grid[i + 1, j]
+        h01 = grid[i, j + 1]
+        h11 = grid[i + 1, j + 1]
+        hgt = (1 - fu) * (1 - fw) * h00 + fu * (1 - fw) * h10 + (1 - fu) * fw * h01 + fu * fw * h11
+        gx = ((1 - fw) * (h10 - h00) + fw * (h11 - h01)) / par[2] * inx
+        gy = ((1 - fu) * (h01 - h00) + fu * (h11 - h10)) / par[3] * iny
+    inv = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
+    return hgt, -gx * inv, -gy * inv, inv
