@@ -29,7 +29,7 @@ def test_circle_gives_its_radius_pose_and_distance():
     x, y = 1.0 + R * np.sin(th), 2.0 + R * (1 - np.cos(th))
     traj = make_traj(x, y, th)
     m = metrics.compute(traj)
-    assert m["turning_radius_m"] == pytest.approx(R, rel=1e-9)
+    assert m["turning_radius_m"] == pytest.approx(R, rel=1e-4)  # chords vs arcs
     assert m["final_x_m"] == pytest.approx(0.0, abs=1e-12)
     assert m["final_y_m"] == pytest.approx(2 * R)
     assert m["final_yaw_deg"] == pytest.approx(180.0)
@@ -39,11 +39,14 @@ def test_circle_gives_its_radius_pose_and_distance():
     assert m["stuck"] == 0.0
 
 
-def test_circle_fit_with_noise_and_a_straight_line():
+def test_curvature_fit_on_a_short_noisy_arc_and_a_straight_line():
     rng = np.random.default_rng(0)
-    th = np.linspace(0, 1.0, 300)
-    x, y = 4 * np.sin(th) + rng.normal(0, 1e-3, 300), 4 * (1 - np.cos(th)) + rng.normal(0, 1e-3, 300)
-    assert metrics.fit_circle(x, y)[2] == pytest.approx(4.0, rel=1e-2)
+    th = np.linspace(0, math.radians(3.0), 300)  # a 3° arc of a 4 m circle, mm noise
+    x, y = 4 * np.sin(th) + rng.normal(0, 1e-4, 300), 4 * (1 - np.cos(th)) + rng.normal(0, 1e-4, 300)
+    traj = make_traj(x, y, th + rng.normal(0, 1e-4, 300))
+    assert metrics.turning_radius_m(traj) == pytest.approx(4.0, rel=0.05)
+    right = make_traj(x, -y, -th)  # turning right: same radius
+    assert metrics.turning_radius_m(right) == pytest.approx(4.0, rel=0.05)
     line = make_traj(np.linspace(0, 3, 100), np.zeros(100), np.zeros(100))
     assert metrics.turning_radius_m(line) == math.inf
     assert metrics.final_x_m(line) == pytest.approx(3.0)

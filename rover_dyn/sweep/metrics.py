@@ -10,12 +10,12 @@ displacement along world x, ``final_yaw_deg`` its change of heading.
 | final_y_m            | m    | y displacement of the base, start to end, world frame |
 | final_yaw_deg        | deg  | change of heading (yaw unwrapped) |
 | distance_m           | m    | length of the base's planar path |
-| turning_radius_m     | m    | radius of the circle fitted to the planar path (Kasa least squares) after the transient; inf when the heading turns less than 5° |
+| turning_radius_m     | m    | 1 / curvature, the curvature fitted (least squares) to heading against arc length after the transient; inf when the heading turns less than 0.5° |
 | mean_slip            | -    | slip ratio averaged over wheels in contact and samples after the transient |
 | mean_slip_angle_deg  | deg  | slip angle averaged the same way |
 | max_sinkage_m        | m    | largest sinkage of any wheel |
 | stuck                | 0/1  | 1 when the mean slip of the last quarter is >= 0.9 (the rover moves at less than a tenth of the wheels' rim speed) or the base's mean speed there is below 1 mm/s |
-| energy_J             | J    | energy delivered by the drive motors, integral of sum(tau * omega) dt (needs the motor torques, see :func:`energy_used`) |
+| energy_J             | J    | energy delivered by the drive motors, integral of sum(tau * omega) dt: from the torques the rollout records, else estimated from the soil moments about the axles (see :func:`energy_J`) |
 """
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ import numpy as np
 TRANSIENT_FRACTION = 0.2    # the first 20 % of samples are the start-up transient
 STUCK_SLIP = 0.9            # [-] mean slip above which a rover is stuck
 STUCK_SPEED = 1e-3          # [m/s] mean base speed below which a rover is stuck
-STRAIGHT_YAW_DEG = 5.0      # [deg] heading change below which the path is a straight line
+STRAIGHT_YAW_DEG = 0.5      # [deg] heading change below which the path is a straight line
 
 
 def _steady(traj) -> slice:
@@ -53,23 +53,26 @@ def distance_m(traj) -> float:
     return float(np.sum(np.linalg.norm(np.diff(xy, axis=0), axis=1)))
 
 
-def fit_circle(x: np.ndarray, y: np.ndarray) -> tuple[float, float, float]:
-    """Centre (xc, yc) and radius R of the least-squares circle through the points
-    (Kasa's algebraic fit: x^2 + y^2 = 2 xc x + 2 yc y + c, R^2 = c + xc^2 + yc^2).
-    Coordinates are centred first for conditioning."""
-    mx, my = float(np.mean(x)), float(np.mean(y))
-    u, w = x - mx, y - my
-    A = np.column_stack([2.0 * u, 2.0 * w, np.ones_like(u)])
-    b = u * u + w * w
-    (uc, wc, c), *_ = np.linalg.lstsq(A, b, rcond=None)
-    return uc + mx, wc + my, float(math.sqrt(max(c + uc * uc + wc * wc, 0.0)))
+def fit_curvature(traj) -> tuple[float, float]:
+    """Path curvature kappa [1/m] fitted by least squares to the heading against the arc
+    length after the transient, yaw(l) = yaw_0 + kappa l, and the heading change over
+    that part [rad]. A circle of radius R gives kappa = 1/R exactly; the fit is well
+    conditioned on short arcs, where a circle fit of x-y points is not."""
+    pose = traj.base_pose_planar()[_steady(traj)]
+    if len(pose) < 3:
+        return 0.0, 0.0
+    arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pose[:, :2], axis=0), axis=1))])
+    if arc[-1] <= 0.0:
+        return 0.0, 0.0
+    kappa = float(np.polyfit(arc, pose[:, 2], 1)[0])
+    return kappa, float(pose[-1, 2] - pose[0, 2])
 
 
 def turning_radius_m(traj) -> float:
-    pose = traj.base_pose_planar()[_steady(traj)]
-    if len(pose) < 3 or abs(math.degrees(pose[-1, 2] - pose[0, 2])) < STRAIGHT_YAW_DEG:
+    kappa, turned = fit_curvature(traj)
+    if abs(math.degrees(turned)) < STRAIGHT_YAW_DEG or kappa == 0.0:
         return math.inf
-    return fit_circle(pose[:, 0], pose[:, 1])[2]
+    return 1.0 / abs(kappa)
 
 
 def _in_contact_mean(values: np.ndarray, sinkage: np.ndarray) -> float:
@@ -114,15 +117,41 @@ def energy_used(t: np.ndarray, tau: np.ndarray, omega: np.ndarray) -> float:
     return float(np.trapezoid(power, t))
 
 
-def energy_J(traj) -> float:
-    """From the drive torques and rates the rollout records: ``traj.meta["drive_power_W"]``
-    (N,) or ``traj.meta["tau_drive"]`` and ``traj.meta["omega_drive"]`` (N, W); NaN when
-    the rollout records neither."""
+def energy_from_wrenches(traj, vehicle) -> float:
+    """Drive energy [J] estimated from the recorded soil wrenches: each drive motor's
+    torque is taken as the soil moment about its axle, reversed (the wheel's moment
+    balance with its inertia neglected: quasi-steady spin), tau_j = -M_soil . a_j, and
+    the power as tau_j times the joint rate v[idx_v]. ``vehicle``: the
+    :class:`rover_dyn.vehicle.Vehicle` the trajectory was computed with (axle a_j from its
+    forward kinematics at each sample)."""
+    import pinocchio as pin
+
+    model = vehicle.model
+    data = model.createData()
+    n, W = traj.n_samples, len(vehicle.wheels)
+    tau = np.zeros((n, W))
+    omega = np.zeros((n, W))
+    for k in range(n):
+        pin.forwardKinematics(model, data, traj.q[k])
+        for i, wheel in enumerate(vehicle.wheels):
+            axis_world = data.oMi[wheel.joint_id].rotation @ wheel.axis_local
+            tau[k, i] = -float(traj.wrench[k, i, 3:] @ axis_world)   # [N m]
+            omega[k, i] = traj.v[k, wheel.idx_v]                    # [rad/s]
+    return energy_used(traj.t, tau, omega)
+
+
+def energy_J(traj, vehicle=None) -> float:
+    """Drive energy [J]: from the torques and rates the rollout records,
+    ``traj.meta["drive_power_W"]`` (N,) or ``traj.meta["tau_drive"]`` and
+    ``traj.meta["omega_drive"]`` (N, W); else estimated from the soil wrenches with the
+    vehicle (:func:`energy_from_wrenches`); NaN without either."""
     meta = traj.meta or {}
     if "drive_power_W" in meta:
         return float(np.trapezoid(np.asarray(meta["drive_power_W"], dtype=float), traj.t))
     if "tau_drive" in meta and "omega_drive" in meta:
         return energy_used(traj.t, np.asarray(meta["tau_drive"], float), np.asarray(meta["omega_drive"], float))
+    if vehicle is not None:
+        return energy_from_wrenches(traj, vehicle)
     return math.nan
 
 
@@ -141,6 +170,8 @@ METRICS = {
 DEFAULT_METRICS = tuple(METRICS)
 
 
-def compute(traj, names=DEFAULT_METRICS) -> dict[str, float]:
-    """The named metrics of ``traj`` (see :data:`METRICS`)."""
-    return {name: METRICS[name](traj) for name in names}
+def compute(traj, names=DEFAULT_METRICS, vehicle=None) -> dict[str, float]:
+    """The named metrics of ``traj`` (see :data:`METRICS`); ``vehicle`` (optional) lets
+    ``energy_J`` estimate the drive energy when the rollout records no torques."""
+    return {name: (energy_J(traj, vehicle) if name == "energy_J" else METRICS[name](traj))
+            for name in names}

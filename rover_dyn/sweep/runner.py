@@ -18,13 +18,17 @@ result record (status, metrics or error, wall time, worker).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import importlib
+import json
 import math
 import os
 import socket
 import sys
 import time
 import traceback
+
+import numpy as np
 
 from ..errors import DivergenceError, ParameterError, UnknownNameError
 from .spec import apply_parameters, resolve_soil
@@ -76,6 +80,15 @@ def _incline(slope_deg: float, terrain):
     return Slope(math.radians(slope_deg), yaw)
 
 
+@functools.lru_cache(maxsize=8)
+def _vehicle(urdf: str, roles_json: str, wheel_dims_json: str):
+    """The loaded vehicle of a URDF, cached per worker process (a speed-up only: a
+    Vehicle is immutable, so a run's result does not depend on what ran before it)."""
+    from ..vehicle import load_vehicle
+
+    return load_vehicle(urdf, roles=json.loads(roles_json), wheel_dims=json.loads(wheel_dims_json))
+
+
 def run_one(base: dict, params: dict, metrics=None) -> dict:
     """Roll out one run and return its metrics (all of :data:`metrics.METRICS`, or the
     named ones). Raises what the rollout raises (e.g. :class:`DivergenceError`)."""
@@ -83,8 +96,36 @@ def run_one(base: dict, params: dict, metrics=None) -> dict:
     from . import metrics as metrics_mod
 
     scenario = build_scenario(base, params)
-    traj = simulate(scenario)
-    return metrics_mod.compute(traj, metrics or metrics_mod.DEFAULT_METRICS)
+    vehicle = None
+    if isinstance(scenario.urdf, (str, os.PathLike)):
+        vehicle = _vehicle(str(scenario.urdf), json.dumps(scenario.roles), json.dumps(scenario.wheel_dims))
+        scenario = scenario.replace(urdf=vehicle)
+    traj = wheel_state_at_samples(simulate(scenario), scenario)
+    return metrics_mod.compute(traj, metrics or metrics_mod.DEFAULT_METRICS, vehicle=vehicle)
+
+
+def wheel_state_at_samples(traj, scenario):
+    """``traj`` with its per-wheel arrays (slip, slip angle, sinkage, wrench, centres)
+    evaluated at its own samples (q_k, v_k) by the contact law of the scenario.
+
+    The rollout records the wheel state of the last contact evaluation of each step,
+    which is the state before the step (semi-implicit Euler) or a finite-difference
+    probe (the implicit integrator); the metrics need the state the pose belongs to.
+    The contact law depends on (q, v) only, so this is exact.
+    """
+    from ..rollout import build_system
+
+    system, _ = build_system(scenario)
+    n, W = traj.n_samples, system.W
+    slip, slip_angle, sinkage = np.zeros((n, W)), np.zeros((n, W)), np.zeros((n, W))
+    wrench, center = np.zeros((n, W, 6)), np.zeros((n, W, 3))
+    for k in range(n):
+        system.wheel_wrenches(traj.q[k], traj.v[k])
+        slip[k], slip_angle[k], sinkage[k] = system.slip, system.slip_angle, system.sinkage
+        wrench[k, :, :3], wrench[k, :, 3:] = system.force_world, system.moment_world
+        center[k] = system.centers
+    return dataclasses.replace(traj, slip=slip, slip_angle=slip_angle, sinkage=sinkage,
+                               wrench=wrench, wheel_center=center)
 
 
 def synthetic_run(base: dict, params: dict, sleep_s: float = 0.0, max_dt: float = 0.05) -> dict:

@@ -223,8 +223,8 @@ class SweepSpec:
         seed: seed of the random draws.
         metrics: names of the metrics to record (see :mod:`rover_dyn.sweep.metrics`).
         runner: ``"module:function"`` called as ``function(base, params, **runner_options)``.
-        base_dir: directory relative paths in ``base`` (``urdf``) are resolved against,
-            after the current directory.
+        base_dir: directory relative paths in ``base`` (``urdf``) are resolved against
+            (the spec file's), before the current directory.
     """
 
     base: dict
@@ -340,10 +340,12 @@ class SweepSpec:
         return base
 
     def _resolve_path(self, path: str) -> Path:
+        """A relative path is taken against the spec file's directory, else the current one."""
         p = Path(path)
-        if p.is_absolute() or p.exists():
-            return p.resolve()
-        return (Path(self.base_dir) / p).resolve()
+        if p.is_absolute():
+            return p
+        beside = Path(self.base_dir) / p
+        return (beside if beside.exists() or not p.exists() else p).resolve()
 
     # ----------------------------------------------------------------- validation
     def check(self) -> None:
@@ -464,6 +466,23 @@ def resolve_soil(inputs: dict) -> SoilParameters | None:
     return params.replace(**overrides) if overrides else params
 
 
+def _yaml_load(text: str):
+    """``yaml.safe_load`` that also reads 4.0e5 and 1e-3 as floats (YAML 1.2; PyYAML
+    follows YAML 1.1, where an exponent needs a dot and a sign, else it is a string)."""
+    import re
+
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"""^[-+]?(?:[0-9][0-9_]*)(?:\.[0-9_]*)?(?:[eE][-+]?[0-9]+)$"""),
+        list("-+0123456789"))
+    return yaml.load(text, Loader=Loader)
+
+
 def load_spec(source) -> SweepSpec:
     """A :class:`SweepSpec` from a YAML (``.yaml``/``.yml``) or TOML (``.toml``) file, a
     dict, or a SweepSpec (returned as is)."""
@@ -479,8 +498,7 @@ def load_spec(source) -> SweepSpec:
         if path.suffix == ".toml":
             data = tomllib.loads(text)
         elif path.suffix in (".yaml", ".yml"):
-            import yaml
-            data = yaml.safe_load(text)
+            data = _yaml_load(text)
         else:
             raise SpecError("SPEC", str(source), "a file ending in .yaml, .yml or .toml")
     except (tomllib.TOMLDecodeError, ValueError) as exc:

@@ -1,0 +1,53 @@
+"""End to end with the real rollout (rover_dyn.rollout.simulate): short rollouts of
+rover4 through `rover-dyn sweep`, in-process and in worker processes, bit for bit; a
+diverging run recorded with the rollout's own error; every example spec valid."""
+from __future__ import annotations
+
+import math
+import sqlite3
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("rover_dyn.rollout")
+
+from rover_dyn import cli  # noqa: E402
+from rover_dyn.sweep import load_spec, read_table, run_sweep  # noqa: E402
+from rover_dyn.sweep.driver import prepare  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+QUICK = ROOT / "examples" / "sweep_quick.yaml"
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "examples").glob("sweep_*.yaml")), ids=lambda p: p.name)
+def test_every_example_spec_is_valid(path):
+    spec = load_spec(path)
+    prepare(spec)  # builds every run's Scenario
+    assert spec.n_runs >= 1
+
+
+def test_quick_sweep_through_the_cli_in_processes_equals_in_process(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # the urdf path resolves against the spec's directory too
+    rc = cli.main(["sweep", str(QUICK), "--out", "procs", "--workers", "2", "--no-progress"])
+    assert rc == 0
+    run_sweep(QUICK, tmp_path / "inproc", workers=0, progress=False, report=False)
+    assert read_table(tmp_path / "procs") == read_table(tmp_path / "inproc")
+
+    conn = sqlite3.connect(tmp_path / "procs" / "sweep.sqlite")
+    conn.row_factory = sqlite3.Row
+    rows = {(r["steer_deg"], r["dt"]): r for r in conn.execute("SELECT * FROM runs")}
+    assert len(rows) == 4
+    for steer in (0, 20):
+        bad = rows[(steer, 0.1)]
+        assert bad["status"] == "failed" and bad["error_type"] == "DivergenceError"
+        assert "Suggested dt" in bad["error_message"] and bad["final_x_m"] is None
+    straight, turn = rows[(0, 0.001)], rows[(20, 0.001)]
+    assert straight["status"] == turn["status"] == "ok"
+    assert 0.01 < straight["final_x_m"] < 0.09 * 0.4 * 1.0 * 1.01   # at most the rim speed x time
+    assert abs(straight["final_yaw_deg"]) < 0.1 and straight["turning_radius_m"] == math.inf
+    assert turn["final_yaw_deg"] > 0.2 and turn["final_y_m"] > 0       # steering left turns left
+    assert 0.3 < turn["turning_radius_m"] < 5.0
+    for r in (straight, turn):
+        assert r["stuck"] == 0 and 0.0 < r["max_sinkage_m"] < 0.09 and r["energy_J"] > 0
+    assert (tmp_path / "procs" / "results.csv").is_file()
+    assert (tmp_path / "procs" / "plots" / "stuck_envelope.png").is_file()
