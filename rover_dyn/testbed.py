@@ -35,9 +35,11 @@ SEED_RIM_SPEED = 0.036
 OUTPUT_KEYS = ("sinkage_m", "Fx_N", "Fy_N", "Fy_shear_N", "Fy_bulldozing_N", "Fz_N", "T_Nm", "Mx_Nm", "Mz_Nm")
 
 
-def evaluate(model: ContactModel, slip, slip_angle, load=None, sinkage=None) -> dict:
+def evaluate(model: ContactModel, slip, slip_angle, load=None, sinkage=None, lateral_ratio=None) -> dict:
     """Forces of the wheel at slip ``slip`` [-] and slip angle ``slip_angle`` [rad], either at
-    the quasi-static sinkage for ``load`` [N] or at the given ``sinkage`` [m]. Arrays broadcast."""
+    the quasi-static sinkage for ``load`` [N] or at the given ``sinkage`` [m]. Arrays broadcast.
+    ``lateral_ratio`` = |v_y| / (r omega) where the velocities are known (see
+    :func:`rover_dyn.terramechanics.wheel_forces_array`)."""
     if (load is None) == (sinkage is None):
         raise ParameterError("load/sinkage", (load, sinkage), "exactly one of load [N] or sinkage [m]", "testbed.evaluate")
     s, b = np.broadcast_arrays(np.atleast_1d(np.asarray(slip, float)), np.atleast_1d(np.asarray(slip_angle, float)))
@@ -45,7 +47,7 @@ def evaluate(model: ContactModel, slip, slip_angle, load=None, sinkage=None) -> 
         h = quasi_static_sinkage(model, np.broadcast_to(np.asarray(load, float), s.shape), s, b)
     else:
         h = np.broadcast_to(np.asarray(sinkage, float), s.shape).astype(float)
-    f = wheel_forces(model, s, b, h)
+    f = wheel_forces(model, s, b, h, lateral_ratio=lateral_ratio)
     return {"sinkage_m": h, "Fx_N": f.Fx, "Fy_N": f.Fy, "Fy_shear_N": f.Fy_shear,
             "Fy_bulldozing_N": f.Fy_bulldozing, "Fz_N": f.Fz, "T_Nm": f.T, "Mx_Nm": f.Mx, "Mz_Nm": f.Mz}
 
@@ -73,23 +75,26 @@ def sweep(model: ContactModel, slips=SEED_SLIPS, slip_angles_deg=SEED_SLIP_ANGLE
     return SweepResult(slips, angles, float(load), {k: v.reshape(S.shape) for k, v in res.items()})
 
 
-def model_slip_for_data(data) -> np.ndarray:
-    """Slip ratio per eq. (3) for measured rows: recomputed from rim and carriage speed along
-    the heading when the file has them, else the file's own ``slip``."""
+def model_slip_for_data(data):
+    """(slip ratio per eq. 3, lateral ratio |v_y|/(r omega) or None) for measured rows:
+    recomputed from rim and carriage speed along the heading when the file has them, else the
+    file's own ``slip`` (and the lateral ratio follows from s and beta)."""
     num = data.numeric
     if "rim_speed_m_s" in num and "carriage_speed_m_s" in num:
         rw = num["rim_speed_m_s"]
-        vx = num["carriage_speed_m_s"] * np.cos(data.slip_angle)
+        V = num["carriage_speed_m_s"]
+        vx = V * np.cos(data.slip_angle)
         den = np.maximum(np.maximum(np.abs(rw), np.abs(vx)), 1e-9)
-        return np.clip((rw - vx) / den, -1.0, 1.0)
-    return data.slip
+        lat = np.minimum(np.abs(V * np.sin(data.slip_angle)) / np.maximum(rw, 1e-12), 1e12)
+        return np.clip((rw - vx) / den, -1.0, 1.0), lat
+    return data.slip, None
 
 
 def compare_measured(model: ContactModel, data) -> dict:
     """Model vs measurement at every measured row. Returns per channel the model values,
     the measured ones and RMSE / bias [N or m]."""
-    s = model_slip_for_data(data)
-    pred = evaluate(model, s, data.slip_angle, load=data.load)
+    s, lat = model_slip_for_data(data)
+    pred = evaluate(model, s, data.slip_angle, load=data.load, lateral_ratio=lat)
     out = {"slip_model": s, "pred": pred, "channels": {}}
     for ch, meas in data.channels.items():
         if ch not in pred:

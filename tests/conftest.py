@@ -233,3 +233,14 @@ def viz_trajectory():
 @pytest.fixture(scope="session")
 def viz_short_trajectory():
     return synthetic_rover4_trajectory(duration=2.0, dt=5e-3)
+
+
+# Measured data (owner: contact model): ../shared/data beside the repo, never copied here.
+SHARED_DATA = REPO.parent / "shared" / "data"
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    if not SHARED_DATA.is_dir():
+        pytest.skip(f"measured data not found at {SHARED_DATA} (the shared folder sits beside the repo)")
+    return SHARED_DATA

@@ -38,6 +38,9 @@ Choices made explicit:
   where sigma -> 0 like (distance)^n, so n < 1 converges fast too.
   ``N_NODES`` per segment meets 0.1 % against a converged reference (tests).
 * h <= 0: the wheel is off the ground and every output is 0. h >= r is an error.
+* One-sided support: at vanishing sinkage (h/r below ~1e-6 to 1e-2, cohesive soils at
+  full slip) the cohesive shear behind the bottom dead centre makes the integral of F_z
+  slightly negative; the soil cannot pull the wheel down, so F_z = max(F_z, 0) there.
 """
 from __future__ import annotations
 
@@ -204,7 +207,7 @@ def _jx_root(lo, hi, th_f, sin_f, kappa, g_lo, g_hi):
 
 
 @numba.njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
-def _one_wheel(p, s, beta, h, u, wq, out, k):
+def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
     for m in range(N_OUT):
         out[k, m] = 0.0
     if h <= 0.0:
@@ -231,7 +234,13 @@ def _one_wheel(p, s, beta, h, u, wq, out, k):
         kappa = 1e12
     abs_b = abs(beta)
     cb = math.cos(abs_b)
-    tan_b = math.sin(abs_b) / cb if cb > 1e-12 else 1e12
+    # lateral ratio kappa tan|beta| = |v_y| / (r omega); given by the caller (lat >= 0) when
+    # velocities are known, else from (s, beta) (0 * inf at s = 1, beta = 90° taken as 0)
+    if lat < 0.0:
+        tan_b = math.sin(abs_b) / cb if cb > 1e-12 else 1e12
+        lat = kappa * tan_b if kappa > 0.0 else 0.0
+        if lat > 1e12:
+            lat = 1e12
     k_x = p[P_KX0] + p[P_KX1] * abs_b
     k_y = p[P_KY0] + p[P_KY1] * abs_b
     n_is_one = n == 1.0
@@ -343,7 +352,7 @@ def _one_wheel(p, s, beta, h, u, wq, out, k):
                 tx = tmax * (1.0 - math.exp(-jx / k_x))
             else:
                 tx = -tmax * (1.0 - math.exp(jx / k_x))
-            jy = r_s * kappa * (th_f - th) * tan_b
+            jy = r_s * (th_f - th) * lat
             ty = tmax * (1.0 - math.exp(-jy / k_y))
             ix += (tx * cth - sig * sth) * dth
             iz += (tx * sth + sig * cth) * dth
@@ -365,7 +374,7 @@ def _one_wheel(p, s, beta, h, u, wq, out, k):
     fu = sgn * rb_area * iu
     fs = bull * isb
     out[k, OUT_FX] = rb_area * ix
-    out[k, OUT_FZ] = rb_area * iz
+    out[k, OUT_FZ] = max(rb_area * iz, 0.0)  # one-sided contact (module docstring)
     out[k, OUT_T] = r_s * rb_area * it
     out[k, OUT_FU] = fu
     out[k, OUT_FS] = fs
@@ -395,9 +404,9 @@ def _check_inputs(p, s, beta, h):
 
 
 @numba.njit(cache=True)
-def _forces_batch(p, s, beta, h, u, wq, out):
+def _forces_batch(p, s, beta, h, lat, u, wq, out):
     for k in range(s.shape[0]):
-        _one_wheel(p, s[k], beta[k], h[k], u, wq, out, k)
+        _one_wheel(p, s[k], beta[k], h[k], lat[k] if lat.shape[0] > 0 else -1.0, u, wq, out, k)
 
 
 def _raise_bad_input(code, k, s, beta, h, r):
@@ -425,27 +434,41 @@ def _as_batch(s, beta, h):
             np.ascontiguousarray(h.ravel()))
 
 
-def wheel_forces_array(model: ContactModel, s, beta, h, out=None) -> np.ndarray:
+_NO_LAT = np.empty(0)
+
+
+def wheel_forces_array(model: ContactModel, s, beta, h, out=None, lateral_ratio=None) -> np.ndarray:
     """The contact law on a batch: an (W, 8) array with columns
     Fx, Fy, Fy_shear, Fy_bulldozing, Fz, T, Mx, Mz (see the module docstring).
 
     Inputs are validated (s in [-1, 1], beta in [-pi/2, pi/2], h < r, finite); a wheel with
     h <= 0 is off the ground and gets zeros. ``out`` may be a preallocated (W, 8) array.
+    ``lateral_ratio``: optional |v_y| / (r omega) >= 0 per wheel, the factor (1 - s) tan beta of
+    eq. (10) computed from velocities; needed where (s, beta) lose it (v_x = 0: s = 1 and
+    beta = 90° at once, as in a sideways-driven wheel).
     """
     s, beta, h = _as_batch(s, beta, h)
+    if lateral_ratio is None:
+        lat = _NO_LAT
+    else:
+        lat = np.ascontiguousarray(np.broadcast_to(np.asarray(lateral_ratio, dtype=np.float64), s.shape))
+        if not (np.isfinite(lat).all() and (lat >= 0).all()):
+            k = int(np.argmax(~np.isfinite(lat) | (lat < 0)))
+            raise ParameterError("lateral_ratio", float(lat[k]), "finite and >= 0", f"wheel {k}")
     k, code = _check_inputs(model.params, s, beta, h)
     if k >= 0:
         _raise_bad_input(code, k, s, beta, h, model.wheel.radius)
     if out is None:
         out = np.empty((s.shape[0], N_OUT))
-    _forces_batch(model.params, s, beta, h, model.nodes, model.weights, out)
+    _forces_batch(model.params, s, beta, h, lat, model.nodes, model.weights, out)
     return out
 
 
-def wheel_forces(model: ContactModel, s, beta, h) -> WheelForces:
+def wheel_forces(model: ContactModel, s, beta, h, lateral_ratio=None) -> WheelForces:
     """Eqs. (5)–(18): forces and torques of each wheel for slip ratio ``s`` [-], slip angle
-    ``beta`` [rad] and sinkage ``h`` [m] (arrays broadcast together)."""
-    return WheelForces.from_array(wheel_forces_array(model, s, beta, h))
+    ``beta`` [rad] and sinkage ``h`` [m] (arrays broadcast together); see
+    :func:`wheel_forces_array` for ``lateral_ratio``."""
+    return WheelForces.from_array(wheel_forces_array(model, s, beta, h, lateral_ratio=lateral_ratio))
 
 
 # --------------------------------------------------------------------------------------
@@ -479,7 +502,7 @@ def _jx_roots_numpy(th_r, th_f, sin_f, kappa):
     return r1, r2
 
 
-def wheel_forces_numpy(model: ContactModel, s, beta, h) -> np.ndarray:
+def wheel_forces_numpy(model: ContactModel, s, beta, h, lateral_ratio=None) -> np.ndarray:
     """Same equations and quadrature as :func:`wheel_forces_array`, written with NumPy
     broadcasting over (wheels, nodes). Returns the same (W, 8) array."""
     s, beta, h = _as_batch(s, beta, h)
@@ -497,6 +520,10 @@ def wheel_forces_numpy(model: ContactModel, s, beta, h) -> np.ndarray:
     kappa = np.where(ss >= 0.0, 1.0 - ss, np.where(ss > -1.0 + 1e-12, 1.0 / np.maximum(1.0 + ss, 1e-300), 1e12))
     ab = np.abs(beta)[:, None]
     tan_b = np.where(np.cos(ab) > 1e-12, np.sin(ab) / np.maximum(np.cos(ab), 1e-300), 1e12)
+    if lateral_ratio is None:
+        lat = np.minimum(np.where(kappa > 0, kappa * tan_b, 0.0), 1e12)
+    else:
+        lat = np.broadcast_to(np.asarray(lateral_ratio, float), s.shape)[:, None]
     k_x = p[P_KX0] + p[P_KX1] * ab
     k_y = p[P_KY0] + p[P_KY1] * ab
     cos_f, sin_f = np.cos(th_f), np.sin(th_f)
@@ -519,7 +546,7 @@ def wheel_forces_numpy(model: ContactModel, s, beta, h) -> np.ndarray:
         tmax = c + sig * tanphi
         jx = r_s * ((th_f - th) - kappa * (sin_f - np.sin(th)))
         tx = np.sign(jx) * tmax * (1.0 - np.exp(-np.abs(jx) / k_x))
-        jy = r_s * kappa * (th_f - th) * tan_b
+        jy = r_s * (th_f - th) * lat
         ty = tmax * (1.0 - np.exp(-jy / k_y))
         cth, sth = np.cos(th), np.sin(th)
         hth = r * (cth - cos_f)
@@ -534,7 +561,7 @@ def wheel_forces_numpy(model: ContactModel, s, beta, h) -> np.ndarray:
     bull = p[P_BULL] * np.tanh(beta / p[P_BETAB])
     out = np.empty((s.shape[0], N_OUT))
     out[:, OUT_FX] = area * ix
-    out[:, OUT_FZ] = area * iz
+    out[:, OUT_FZ] = np.maximum(area * iz, 0.0)
     out[:, OUT_T] = r_s * area * it
     out[:, OUT_FU] = sgn * area * iu
     out[:, OUT_FS] = bull * isb

@@ -65,7 +65,7 @@ def _solve_fz(p, s, beta, load, u, wq, h_hi, tol):
             out[k] = 0.0
             continue
         a, fa = 0.0, -w
-        _one_wheel(p, s[k], beta[k], h_hi, u, wq, buf, 0)
+        _one_wheel(p, s[k], beta[k], h_hi, -1.0, u, wq, buf, 0)
         b, fb = h_hi, buf[0, OUT_FZ] - w
         if fb <= 0.0:
             status[k] = 1
@@ -75,7 +75,7 @@ def _solve_fz(p, s, beta, load, u, wq, h_hi, tol):
         x = b
         for _ in range(200):
             x = (a * fb - b * fa) / (fb - fa)
-            _one_wheel(p, s[k], beta[k], x, u, wq, buf, 0)
+            _one_wheel(p, s[k], beta[k], x, -1.0, u, wq, buf, 0)
             fx = buf[0, OUT_FZ] - w
             if abs(fx) <= tol * w or (b - a) < 1e-15:
                 break

@@ -14,6 +14,9 @@ Choices (documented regularisations):
   s = (r omega - v_x) / max(|r omega|, |v_x|, v_eps), saturated to [-1, 1] (counter-spin
   beyond a locked wheel is still a locked wheel; spinning while pushed back is still s = 1).
 * Slip angle (eq. 4): beta = atan2(v_y, max(v_x, v_eps)), in [-90°, 90°], 0 at standstill.
+* The lateral shear displacement (eq. 10) is driven by (1 - s) tan beta = v_y / (r omega)
+  (for braking too); it is passed to the law from the velocities, |v_y| / max(r omega, v_eps),
+  so a wheel moving sideways (v_x = 0, s = 1, beta = 90°) still shears the soil laterally.
 * Low-speed blend: the tangential wrench (F_x, F_y and all moments) is multiplied by
   w = 1 - exp(-(v_rel / v_eps)^2), v_rel = max(|r omega|, |v_x|, |v_y|), so that a wheel at
   rest carries no rolling resistance (a rover at rest stays at rest) and the wrench is
@@ -52,7 +55,11 @@ def _slip_state(r, v_x, v_y, omega, v_eps):
     beta = math.atan2(vy, max(vx, v_eps))
     v_rel = max(abs(rw), abs(v_x), abs(v_y)) / v_eps
     w = 1.0 - math.exp(-v_rel * v_rel)
-    return d, s, beta, w
+    # |v_y| / (r omega) of eq. (10), regularised like s
+    lat = abs(vy) / max(rwd, v_eps)
+    if lat > 1e12:
+        lat = 1e12
+    return d, s, beta, w, lat
 
 
 @numba.njit(cache=True)
@@ -60,7 +67,7 @@ def _wrench_batch(p, v_x, v_y, omega, h, u, wq, v_eps, F, M, S, B):
     buf = np.empty((1, N_OUT))
     r = p[P_R]
     for k in range(v_x.shape[0]):
-        d, s, beta, w = _slip_state(r, v_x[k], v_y[k], omega[k], v_eps)
+        d, s, beta, w, lat = _slip_state(r, v_x[k], v_y[k], omega[k], v_eps)
         S[k] = s
         B[k] = beta
         if h[k] <= 0.0:
@@ -68,7 +75,7 @@ def _wrench_batch(p, v_x, v_y, omega, h, u, wq, v_eps, F, M, S, B):
                 F[k, m] = 0.0
                 M[k, m] = 0.0
             continue
-        _one_wheel(p, s, beta, h[k], u, wq, buf, 0)
+        _one_wheel(p, s, beta, h[k], lat, u, wq, buf, 0)
         # wrench on the wheel in the travel-aligned frame, then turned back by d
         F[k, 0] = d * w * buf[0, OUT_FX]
         F[k, 1] = -d * w * buf[0, OUT_FY]
@@ -79,11 +86,11 @@ def _wrench_batch(p, v_x, v_y, omega, h, u, wq, v_eps, F, M, S, B):
 
 
 def slip_state(r, v_x, v_y, omega, v_eps: float = V_EPS):
-    """(direction, s, beta, blend) arrays for wheel radius r [m] and the velocities above."""
+    """(direction, s, beta, blend, lateral ratio) arrays for wheel radius r [m] and the velocities above."""
     v_x, v_y, omega = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (v_x, v_y, omega))
     v_x, v_y, omega = np.broadcast_arrays(v_x, v_y, omega)
     out = np.array([_slip_state(r, a, b, c, v_eps) for a, b, c in zip(v_x.ravel(), v_y.ravel(), omega.ravel())])
-    return out[:, 0], out[:, 1], out[:, 2], out[:, 3]
+    return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]
 
 
 def wheel_contact(model: ContactModel, v_x, v_y, omega, h, v_eps: float = V_EPS, out=None):

@@ -1,0 +1,75 @@
+"""Soil and wheel parameters: validation on creation, presets and their sources."""
+import csv
+import math
+
+import pytest
+
+from rover_dyn.errors import ParameterError, UnknownNameError
+from rover_dyn.soil import SIMULANT_NAMES, SoilParameters, WheelParameters, check_pair, soil_preset, soil_preset_names, wheel_preset
+
+JFR = soil_preset("jfr2007")
+
+
+@pytest.mark.parametrize("field,value,match", [
+    ("k_phi", -1.0, r"k_phi = -1\.0 is invalid; valid range: k_phi > 0"),
+    ("phi", 0.0, r"phi = 0\.0 .*0 < phi < pi/2"),
+    ("phi", math.pi / 2, r"phi = 1\.57.*0 < phi < pi/2"),
+    ("n", 0.0, r"n = 0\.0 .*0 < n"),
+    ("c", -5.0, r"c = -5\.0 .*c >= 0"),
+    ("k_x0", -0.01, r"k_x0 = -0\.01"),
+    ("lam", 1.5, r"lam = 1\.5"),
+    ("rho", float("nan"), r"rho = nan .*finite"),
+])
+def test_soil_validation_names_field_value_range(field, value, match):
+    with pytest.raises(ParameterError, match=match):
+        JFR.replace(**{field: value})
+
+
+@pytest.mark.parametrize("field,value", [("radius", 0.0), ("radius", -0.1), ("width", 0.0), ("grouser_height", 0.2)])
+def test_wheel_validation(field, value):
+    w = wheel_preset("seed")
+    with pytest.raises(ParameterError, match=field):
+        w.replace(**{field: value})
+
+
+def test_parameters_are_immutable():
+    with pytest.raises(Exception):
+        JFR.c = 1.0
+
+
+def test_presets_jfr2007_values():
+    assert JFR.c == 800.0 and JFR.phi == pytest.approx(math.radians(37.2))
+    assert (JFR.k_x0, JFR.k_x1, JFR.k_y0, JFR.k_y1) == (0.036, 0.043, 0.013, 0.020)
+    assert (JFR.a0, JFR.a1, JFR.lam) == (0.40, 0.15, 0.9)
+    assert JFR.unit_weight == pytest.approx(1600 * 9.81)
+    seed = soil_preset("seed-table1")
+    assert 0.014 <= seed.k_x0 <= 0.023 and 0.016 <= seed.k_y0 <= 0.022 and seed.k_x1 == seed.k_y1 == 0.0
+    for name in soil_preset_names():
+        assert soil_preset(name).source
+
+
+def test_unknown_preset_lists_valid_names():
+    with pytest.raises(UnknownNameError, match="unknown soil preset 'mars'.*jfr2007"):
+        soil_preset("mars")
+
+
+def test_simulant_presets_match_the_shared_table(shared_data):
+    """Each simulant preset carries the values of ../shared/data/soil_simulants.csv (SI)."""
+    with open(shared_data / "soil_simulants.csv", newline="") as fh:
+        rows = {r["simulant"]: r for r in csv.DictReader(fh)}
+    assert set(rows) == set(SIMULANT_NAMES)
+    for name, r in rows.items():
+        p = soil_preset(name)
+        assert p.n == pytest.approx(float(r["n"]))
+        assert p.k_c == pytest.approx(float(r["k_c_N_per_m_n_plus_1"]))
+        assert p.k_phi == pytest.approx(float(r["k_phi_N_per_m_n_plus_2"]))
+        assert p.c == pytest.approx(float(r["cohesion_Pa"]))
+        assert p.phi == pytest.approx(math.radians(float(r["friction_angle_deg"])))
+        assert p.rho == pytest.approx(float(r["density_kg_per_m3"]))
+
+
+def test_negative_kc_needs_a_wide_enough_wheel():
+    kls = soil_preset("KLS-1")  # k_c < 0 (a least-squares artefact of the source)
+    check_pair(kls, WheelParameters(0.1, 0.1))
+    with pytest.raises(ParameterError, match="k_c / b \\+ k_phi > 0"):
+        check_pair(kls, WheelParameters(0.1, 0.01))

@@ -1,0 +1,89 @@
+"""The virtual single-wheel test bed and `rover-dyn wheel`; trends against the CMU data."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rover_dyn.cli import main
+from rover_dyn.soil import soil_preset, wheel_preset
+from rover_dyn.terramechanics import ContactModel
+from rover_dyn.testbed import compare_measured, evaluate, sweep
+from rover_dyn.wheel_data import load_wheel_data
+
+
+def test_operating_point_json(capsys):
+    assert main(["wheel", "--soil", "jfr2007", "--load", "64.68", "--slip", "0.3", "--slip-angle-deg", "10", "--json"]) == 0
+    obj = json.loads(capsys.readouterr().out)
+    for key in ("sinkage_m", "Fx_N", "Fy_N", "Fy_shear_N", "Fy_bulldozing_N", "Fz_N", "T_Nm"):
+        assert math.isfinite(obj[key])
+    assert obj["Fz_N"] == pytest.approx(64.68, rel=1e-9)  # quasi-static sinkage carries the load
+    assert obj["Fy_N"] == pytest.approx(obj["Fy_shear_N"] + obj["Fy_bulldozing_N"], rel=1e-12)
+
+
+def test_given_sinkage_and_effect_switches(capsys):
+    main(["wheel", "--slip", "0.3", "--slip-angle-deg", "10", "--sinkage-m", "0.015", "--json"])
+    full = json.loads(capsys.readouterr().out)
+    main(["wheel", "--slip", "0.3", "--slip-angle-deg", "10", "--sinkage-m", "0.015", "--no-effects", "bulldozing", "--json"])
+    nob = json.loads(capsys.readouterr().out)
+    assert full["sinkage_m"] == nob["sinkage_m"] == 0.015
+    assert nob["Fy_bulldozing_N"] == 0.0 and full["Fy_bulldozing_N"] > 0.0
+    assert nob["Fy_shear_N"] == pytest.approx(full["Fy_shear_N"], rel=1e-12)
+
+
+def test_bad_cli_input_is_a_clear_error(capsys):
+    assert main(["wheel", "--slip", "1.5", "--json"]) == 2
+    assert "s = 1.5" in capsys.readouterr().err
+    assert main(["wheel", "--soil", "mars", "--slip", "0.1"]) == 2
+    assert "unknown soil preset 'mars'" in capsys.readouterr().err
+    assert main(["wheel", "--effects", "nonsense", "--slip", "0.1"]) == 2
+    assert "unknown effect" in capsys.readouterr().err
+
+
+def test_seed_sweep_writes_csv_and_plots(tmp_path, capsys):
+    assert main(["wheel", "--out", str(tmp_path)]) == 0
+    lines = (tmp_path / "wheel_sweep.csv").read_text().strip().splitlines()
+    assert len(lines) == 1 + 10 * 5
+    header = lines[0].split(",")
+    assert header[:3] == ["slip", "slip_angle_deg", "load_N"]
+    for name in ("wheel_sweep.png", "wheel_force_maps.png", "wheel_summary.json"):
+        assert (tmp_path / name).stat().st_size > 1000 or name.endswith(".json")
+
+
+def test_sweep_matches_pointwise_evaluation():
+    m = ContactModel(soil_preset("jfr2007"), wheel_preset("seed"))
+    res = sweep(m)
+    i, j = 3, 4  # beta = 12°, s = 0.4
+    one = evaluate(m, 0.4, math.radians(12), load=64.7)
+    assert res.table["Fx_N"][i, j] == pytest.approx(one["Fx_N"][0], rel=1e-12)
+
+
+def test_cmu_trends_in_data_and_model(shared_data):
+    """Trend checks against the CMU smooth-wheel data (data README, 'Checks'): F_y rises with
+    beta at every slip; F_y falls with slip for beta <= 45° (beyond skid, s >= 0). The model
+    (cmu-sand preset, K10-mini wheel, each row at its own measured load) shows the same trends
+    up to beta = 45° and ranks the rows' F_y the same way (Spearman > 0.8). Beyond 45° the
+    model's F_y saturates (within ~1.5 N) while the measured one keeps rising: the data's
+    sinkage there exceeds the radius (soil pushed aside), which the law does not model —
+    a known discrepancy, left to the discrepancy workflow."""
+    from scipy.stats import spearmanr
+    data = load_wheel_data(shared_data / "cmu_3dterra_smooth.csv")
+    model = ContactModel(soil_preset("cmu-sand"), wheel_preset("cmu-k10-smooth"))
+    cmp = compare_measured(model, data)
+    beta_deg = np.round(np.degrees(data.slip_angle)).astype(int)
+    labels = data.numeric["vry_file_label"].astype(int)
+    for source, fy in (("data", data.channels["Fy_N"]), ("model", cmp["pred"]["Fy_N"])):
+        # rises with beta at every rim-speed label (same slip condition)
+        beta_max = 90 if source == "data" else 45
+        for lab in np.unique(labels):
+            sel = (labels == lab) & (beta_deg <= beta_max)
+            order = np.argsort(beta_deg[sel])
+            assert (np.diff(fy[sel][order]) > -0.5).all(), (source, lab)
+        # falls with slip for 15 <= beta <= 45 over driving slips
+        for b in (15, 30, 45):
+            sel = (beta_deg == b) & (data.slip >= 0)
+            order = np.argsort(data.slip[sel])
+            y = fy[sel][order]
+            assert y[-1] < y[0] and spearmanr(np.arange(y.size), y).statistic < -0.8, (source, b)
+    rho = spearmanr(data.channels["Fy_N"], cmp["pred"]["Fy_N"]).statistic
+    assert rho > 0.8
