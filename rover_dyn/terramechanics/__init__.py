@@ -8,4 +8,4 @@ from .contact import (BULLDOZING_BETA_REF, N_NODES, ContactModel, WheelForces, h
                       wheel_forces, wheel_forces_array, wheel_forces_numpy)
 from .effects import ALL_EFFECTS, EFFECTS, Effect, parse_effects  # noqa: F401
 from .sinkage import quasi_static_sinkage, static_load, static_sinkage  # noqa: F401
-from .slip import V_EPS, contact_wrench, slip_state, wheel_contact  # noqa: F401
+from .slip import V_EPS, contact_wrench, lateral_ratio, slip_state, wheel_contact  # noqa: F401

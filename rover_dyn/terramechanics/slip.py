@@ -86,11 +86,19 @@ def _wrench_batch(p, v_x, v_y, omega, h, u, wq, v_eps, F, M, S, B):
 
 
 def slip_state(r, v_x, v_y, omega, v_eps: float = V_EPS):
-    """(direction, s, beta, blend, lateral ratio) arrays for wheel radius r [m] and the velocities above."""
+    """(direction, s, beta, blend) arrays for wheel radius r [m] and the velocities above.
+    (The lateral ratio |v_y| / (r omega) that the law also receives: :func:`lateral_ratio`.)"""
     v_x, v_y, omega = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (v_x, v_y, omega))
     v_x, v_y, omega = np.broadcast_arrays(v_x, v_y, omega)
     out = np.array([_slip_state(r, a, b, c, v_eps) for a, b, c in zip(v_x.ravel(), v_y.ravel(), omega.ravel())])
-    return out[:, 0], out[:, 1], out[:, 2], out[:, 3], out[:, 4]
+    return out[:, 0], out[:, 1], out[:, 2], out[:, 3]
+
+
+def lateral_ratio(r, v_x, v_y, omega, v_eps: float = V_EPS) -> np.ndarray:
+    """|v_y| / max(r omega, v_eps) in the travel-aligned frame: the (1 - s) tan beta of eq. (10)."""
+    v_x, v_y, omega = (np.atleast_1d(np.asarray(a, dtype=float)) for a in (v_x, v_y, omega))
+    v_x, v_y, omega = np.broadcast_arrays(v_x, v_y, omega)
+    return np.array([_slip_state(r, a, b, c, v_eps)[4] for a, b, c in zip(v_x.ravel(), v_y.ravel(), omega.ravel())])
 
 
 def wheel_contact(model: ContactModel, v_x, v_y, omega, h, v_eps: float = V_EPS, out=None):
