@@ -108,7 +108,7 @@ class SceneStyle:
     sinkage_radius: float = 0.12        # [m] disc radius of the largest sinkage (automatic scale)
     arrow_radius: float = 0.012         # [m] shaft radius
     trail_width: float = 0.03           # [m]
-    terrain_margin: float = 1.5         # [m] terrain drawn this far beyond the path
+    terrain_margin: float = 4.0         # [m] terrain drawn this far beyond the path
     terrain_cells: int = 60             # grid cells along the longer side of the terrain
     follow: bool = True                 # camera target follows the rover
     camera_offset: tuple = (-1.2, -1.6, 0.95)  # [m] camera position relative to its target
@@ -286,10 +286,20 @@ def _bilinear(gx, gy, gz, x, y):
             + (1 - tx) * ty * gz[j + 1, i] + tx * ty * gz[j + 1, i + 1])
 
 
+def meta_value(meta: dict, key: str):
+    """``meta[key]``, or ``meta["scenario"][key]`` as :func:`rover_dyn.rollout.simulate`
+    writes it (``Scenario.describe()``); None when absent."""
+    if not isinstance(meta, dict):
+        return None
+    if meta.get(key) is not None:
+        return meta[key]
+    scenario = meta.get("scenario")
+    return scenario.get(key) if isinstance(scenario, dict) else None
+
+
 def terrain_from_meta(meta: dict):
-    """The terrain a trajectory was computed on, from ``Trajectory.meta["terrain"]``
-    (absent: flat)."""
-    return meta.get("terrain") if isinstance(meta, dict) else None
+    """The terrain a trajectory was computed on, from its meta (absent: flat)."""
+    return meta_value(meta, "terrain")
 
 
 def _grid_mesh(h, x_bounds, y_bounds, cells: int):
@@ -755,54 +765,113 @@ class _Scene:
     # animation --------------------------------------------------------------------------
     def animation(self, fps: float = DEFAULT_FPS):
         """meshcat Animation of the whole trajectory, one keyframe per 1/fps [s]."""
-        from meshcat.animation import Animation, AnimationClip, AnimationTrack
+        from meshcat.animation import Animation, AnimationClip
         pin, traj = self.pin, self.traj
         idx, tk = keyframe_indices(traj.t, fps)
-        frames = list(range(len(idx)))
+        frames = np.arange(len(idx), dtype=np.float32)
         anim = Animation(default_framerate=fps)
         root = self.vis.path
 
         def clip(path, tracks):
-            anim.clips[root.append(path)] = AnimationClip(
-                tracks={name: AnimationTrack(name, jstype, frames, values)
+            key = root.append(path) if path else root
+            anim.clips[key] = AnimationClip(
+                tracks={name: _ArrayTrack(name, jstype, frames, values)
                         for name, jstype, values in tracks}, fps=fps)
 
-        # rover visuals: poses from Pinocchio's forward kinematics
-        data, vdata = self.robot.data, self.robot.visual_data
-        n_geom = len(self.visual_model.geometryObjects)
-        pos = np.empty((len(idx), n_geom, 3))
-        quat = np.empty((len(idx), n_geom, 4))
-        for f, i in enumerate(idx):
-            pin.forwardKinematics(self.model, data, traj.q[i])
-            pin.updateGeometryPlacements(self.model, data, self.visual_model, vdata)
-            for g in range(n_geom):
-                M = vdata.oMg[g]
-                pos[f, g] = M.translation
-                quat[f, g] = pin.Quaternion(M.rotation).coeffs()  # (x, y, z, w)
+        # rover visuals: Pinocchio's joint placements, times each geometry's fixed placement
+        pos, quat = self._visual_placements(idx)
         for g, obj in enumerate(self.visual_model.geometryObjects):
-            name = self.robot.getViewerNodeName(obj, pin.GeometryType.VISUAL)
-            clip(name, [("position", "vector3", pos[:, g].tolist()),
-                        ("quaternion", "quaternion", quat[:, g].tolist())])
+            clip(self.robot.getViewerNodeName(obj, pin.GeometryType.VISUAL),
+                 [("position", "vector3", pos[:, g]), ("quaternion", "quaternion", quat[:, g])])
 
         st = self._wheel_state(idx)
+        ones = np.ones(len(idx))
         for j, w in enumerate(self.wheels):
-            scale = np.column_stack([np.ones(len(idx)), np.ones(len(idx)), st["length"][:, j]])
-            clip(f"forces/{w}", [("position", "vector3", st["centre"][:, j].tolist()),
-                                 ("quaternion", "quaternion", st["quat"][:, j].tolist()),
-                                 ("scale", "vector3", scale.tolist())])
+            clip(f"forces/{w}", [("position", "vector3", st["centre"][:, j]),
+                                 ("quaternion", "quaternion", st["quat"][:, j]),
+                                 ("scale", "vector3", np.column_stack([ones, ones, st["length"][:, j]]))])
             # the mesh itself (child "<object>") carries the material: colour = slip
-            clip(f"forces/{w}/<object>", [("material.color", "color", st["color"][:, j].tolist())])
+            clip(f"forces/{w}/<object>", [("material.color", "color", st["color"][:, j])])
             r = st["radius"][:, j]
-            clip(f"sinkage/{w}", [("position", "vector3", st["disc_pos"][:, j].tolist()),
-                                  ("scale", "vector3", np.column_stack([r, r, np.ones_like(r)]).tolist())])
+            clip(f"sinkage/{w}", [("position", "vector3", st["disc_pos"][:, j]),
+                                  ("scale", "vector3", np.column_stack([r, r, ones]))])
         if self.compare is not None:
             cpos, cquat = self._compare_pose(tk)
-            clip("compare/body", [("position", "vector3", cpos.tolist()),
-                                  ("quaternion", "quaternion", cquat.tolist())])
+            clip("compare/body", [("position", "vector3", cpos), ("quaternion", "quaternion", cquat)])
         if self.style.follow:  # shift the scene so that the rover stays at the origin
-            anim.clips[root] = AnimationClip(tracks={"position": AnimationTrack(
-                "position", "vector3", frames, (-self._camera_target(idx)).tolist())}, fps=fps)
+            clip("", [("position", "vector3", -self._camera_target(idx))])
         return anim
+
+    def _visual_placements(self, idx):
+        """World positions (K, G, 3) [m] and quaternions (K, G, 4) (x, y, z, w) of every
+        visual geometry at samples ``idx``: oMg = oMi(q) * iMg, oMi by forward kinematics."""
+        pin, model, data = self.pin, self.model, self.robot.data
+        geoms = self.visual_model.geometryObjects
+        joints = sorted({g.parentJoint for g in geoms})
+        col = {j: c for c, j in enumerate(joints)}
+        R = np.empty((len(idx), len(joints), 3, 3))
+        p = np.empty((len(idx), len(joints), 3))
+        for f, i in enumerate(idx):
+            pin.forwardKinematics(model, data, self.traj.q[i])
+            for c, j in enumerate(joints):
+                R[f, c] = data.oMi[j].rotation
+                p[f, c] = data.oMi[j].translation
+        parent = np.array([col[g.parentJoint] for g in geoms])
+        R_ig = np.array([g.placement.rotation for g in geoms])          # (G, 3, 3)
+        p_ig = np.array([g.placement.translation for g in geoms])       # (G, 3)
+        R_og = np.einsum("kgab,gbc->kgac", R[:, parent], R_ig)
+        p_og = np.einsum("kgab,gb->kga", R[:, parent], p_ig) + p[:, parent]
+        return p_og, _quat_from_matrices(R_og)
+
+
+class _ArrayTrack:
+    """A meshcat animation track lowered as typed arrays (``times``, ``values``) instead of
+    meshcat's list of ``{time, value}`` keys: three.js reads both forms, this one packs
+    ~20x faster and ~3x smaller. ``values``: (K, n) array, one row per key [SI units]."""
+
+    __slots__ = ["name", "jstype", "frames", "values"]
+
+    def __init__(self, name, jstype, frames, values):
+        self.name, self.jstype = name, jstype
+        self.frames = np.asarray(frames, dtype=np.float32)
+        self.values = np.asarray(values, dtype=float).reshape(len(self.frames), -1)
+
+    def lower(self):
+        import umsgpack
+        return {"name": "." + self.name, "type": self.jstype,
+                "times": umsgpack.Ext(0x17, self.frames.tobytes()),  # Float32Array
+                "values": umsgpack.Ext(0x17, self.values.astype(np.float32).tobytes())}
+
+
+def _quat_from_matrices(R):
+    """Unit quaternions (..., 4) as (x, y, z, w) of rotation matrices (..., 3, 3)
+    (Shepperd's method: divide by the largest of 4w², 4x², 4y², 4z², so any angle works)."""
+    R = np.asarray(R, dtype=float)
+    shape = R.shape[:-2]
+    R = R.reshape(-1, 3, 3)
+    m = lambda a, b: R[:, a, b]  # noqa: E731
+    trace = m(0, 0) + m(1, 1) + m(2, 2)
+    pick = np.argmax(np.stack([trace, m(0, 0), m(1, 1), m(2, 2)], axis=1), axis=1)
+    q = np.empty((R.shape[0], 4))
+    for case, (a, b, c) in enumerate([(None, None, None), (0, 1, 2), (1, 2, 0), (2, 0, 1)]):
+        sel = pick == case
+        if not sel.any():
+            continue
+        Rs = R[sel]
+        if case == 0:
+            s = 2.0 * np.sqrt(1.0 + trace[sel])                                   # 4w
+            q[sel] = np.column_stack([(Rs[:, 2, 1] - Rs[:, 1, 2]) / s, (Rs[:, 0, 2] - Rs[:, 2, 0]) / s,
+                                      (Rs[:, 1, 0] - Rs[:, 0, 1]) / s, s / 4])
+        else:  # axis a dominant; (a, b, c) a cyclic permutation of (x, y, z)
+            s = 2.0 * np.sqrt(np.maximum(1.0 + Rs[:, a, a] - Rs[:, b, b] - Rs[:, c, c], 1e-300))
+            out = np.empty((sel.sum(), 4))
+            out[:, a] = s / 4
+            out[:, b] = (Rs[:, b, a] + Rs[:, a, b]) / s
+            out[:, c] = (Rs[:, c, a] + Rs[:, a, c]) / s
+            out[:, 3] = (Rs[:, c, b] - Rs[:, b, c]) / s
+            q[sel] = out
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    return q.reshape(*shape, 4)
 
 
 def _quat_matrix(q):
@@ -839,8 +908,8 @@ def replay_html(traj: Trajectory, urdf=None, terrain="meta", style: SceneStyle |
 def _legend_html(traj: Trajectory, scales: _Scales, compare) -> str:
     """A small fixed caption: what the arrows, discs and trails mean, with their scales."""
     import html as _html
-    rows = [f"{_html.escape(str(traj.meta.get('name', 'rollout')))}: {traj.t[-1] - traj.t[0]:.1f} s, "
-            f"{len(traj.wheel_names)} wheels"]
+    name = traj.meta.get("name") or f"{traj.meta.get('vehicle', 'rover')} rollout"
+    rows = [f"{_html.escape(str(name))}: {traj.t[-1] - traj.t[0]:.1f} s, {len(traj.wheel_names)} wheels"]
     if scales.force > 0:
         rows.append(f"arrow: soil force on the wheel, 0.1 m = {0.1 / scales.force:.0f} N; "
                     "colour = |slip| (green 0, yellow 0.5, red 1)")
@@ -862,8 +931,10 @@ def write_html(traj: Trajectory, path, urdf=None, terrain="meta", style: SceneSt
     The file holds meshcat's viewer and the whole scene with its animation (one keyframe
     per 1/fps [s], looping); it plays offline in any WebGL browser, no server.
 
-    urdf: the rover's URDF; None reads ``traj.meta["urdf"]``. terrain: "meta" reads
-    ``traj.meta["terrain"]``; otherwise see :func:`terrain_height_function`.
+    urdf: the rover's URDF; None reads ``traj.meta["urdf"]`` (or ``meta["scenario"]["urdf"]``,
+    as written by :func:`rover_dyn.rollout.simulate`; relative paths are tried against the
+    repository too). terrain: "meta" reads the terrain description from the meta the same
+    way; otherwise see :func:`terrain_height_function`.
     compare: an optional second path (:class:`ComparisonPath`).
     """
     html = replay_html(traj, urdf, terrain, style, compare, fps, show_rover)
@@ -876,9 +947,10 @@ def write_html(traj: Trajectory, path, urdf=None, terrain="meta", style: SceneSt
 
 def _resolve_urdf(traj: Trajectory, urdf):
     if urdf is None:
-        urdf = traj.meta.get("urdf") if isinstance(traj.meta, dict) else None
+        urdf = meta_value(traj.meta, "urdf")
         if urdf is None:
-            raise DataError("no URDF given and Trajectory.meta has no 'urdf'; pass urdf=...")
+            raise DataError("no URDF given and Trajectory.meta has no 'urdf' (nor "
+                            "meta['scenario']['urdf']); pass urdf=... (--urdf)")
     urdf = Path(urdf)
     if not urdf.exists() and not urdf.is_absolute():
         repo_root = Path(__file__).resolve().parent.parent

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import base64
 import copy
+import functools
 import math
 import re
 import sys
@@ -20,6 +21,18 @@ from rover_dyn import cli, viz
 from rover_dyn.errors import DataError, ParameterError, UnknownNameError
 
 pytest.importorskip("meshcat")
+
+
+@functools.lru_cache(maxsize=1)
+def rover4_rollout():
+    """The dynamics model's 13 s rollout of rover4 turning as in the seed's steering
+    experiment (front wheels steered 20 deg, wheels at 0.4 rad/s, dt = 1 ms), with the
+    wall-clock time it took [s]."""
+    rollout = pytest.importorskip("rover_dyn.rollout")
+    t0 = time.perf_counter()
+    traj = rollout.simulate(rollout.Scenario(urdf=str(ROVER4_URDF), steer_deg=20.0,
+                                             wheel_speed_rad_s=0.4, duration_s=13.0, dt=1e-3))
+    return traj, time.perf_counter() - t0
 
 
 def _commands(html: str) -> list[bytes]:
@@ -71,11 +84,33 @@ def test_replay_of_13_s_writes_fast_with_60_fps_keyframes(viz_trajectory, tmp_pa
     (anim,) = [c for c in _decoded(out.read_text()) if c["type"] == "set_animation"]
     clips = {a["path"]: a["clip"] for a in anim["animations"]}
     assert all(c["fps"] == 60.0 for c in clips.values())
+    width = {"vector3": 3, "quaternion": 4, "color": 3}
     for clip in clips.values():
         for track in clip["tracks"]:
-            assert len(track["keys"]) == 781
-            assert track["keys"][-1]["time"] == 780
+            times = np.frombuffer(track["times"].data, dtype=np.float32)  # Float32Array
+            values = np.frombuffer(track["values"].data, dtype=np.float32)
+            np.testing.assert_array_equal(times, np.arange(781))
+            assert values.size == 781 * width[track["type"]]
+            assert np.all(np.isfinite(values))
     assert anim["options"] == {"play": True, "repetitions": 0}
+
+
+def test_replay_of_a_13_s_rollout_writes_in_well_under_the_rollout_time(tmp_path):
+    """The rollout's own trajectory (meta gives the URDF and terrain): writing its replay
+    takes less than a fifth of the time the rollout took, in the same process."""
+    traj, rollout_s = rover4_rollout()
+    viz.write_html(traj, tmp_path / "warm.html")
+    times = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        out = viz.write_html(traj, tmp_path / "replay.html")
+        times.append(time.perf_counter() - t0)
+    write_s = float(np.median(times))
+    print(f"viz.write_html rollout 13 s ({traj.n_samples} samples -> 781 keyframes): {write_s:.3f} s; "
+          f"rollout: {rollout_s:.2f} s (stepping alone {traj.meta['wall_s']:.2f} s); "
+          f"ratio {write_s / rollout_s:.3f}")
+    assert write_s < 0.2 * rollout_s
+    assert "/meshcat/rover/visuals/base_link_0" in viz.scene_paths(out.read_text())
 
 
 def test_html_replay_is_self_contained(viz_short_trajectory, tmp_path):

@@ -16,6 +16,7 @@ import numpy as np
 import pytest
 
 from conftest import ROVER4_URDF
+from test_viz import rover4_rollout
 from rover_dyn import viz
 
 pytestmark = pytest.mark.browser
@@ -90,8 +91,9 @@ def test_the_rover_check_fails_on_a_blank_page(browser):
         assert_rover_drawn(noise, noise)
 
 
-def test_html_replay_draws_the_rover_and_plays(browser, viz_trajectory, tmp_path):
-    """The self-contained replay, opened from a file:// URL (no server anywhere)."""
+def test_html_replay_draws_the_rover_and_plays(browser, tmp_path):
+    """The self-contained replay of a real rollout, opened from a file:// URL (no server)."""
+    viz_trajectory, _ = rover4_rollout()
     replay = viz.write_html(viz_trajectory, tmp_path / "replay.html")
     empty = viz.write_html(viz_trajectory, tmp_path / "empty.html", show_rover=False)
     nodes = _rover_nodes()
@@ -120,10 +122,15 @@ def test_html_replay_draws_the_rover_and_plays(browser, viz_trajectory, tmp_path
     assert anim["n"] == n_visuals + 3 * len(viz_trajectory.wheel_names) + 1
     t1 = browser.wait_for(f"viewer.animator.time > {anim['t']} + 0.05 && viewer.animator.time")
     assert t1 > anim["t"]
-    # the slip colour track drives the arrows' material (slip sweeps 0..1 in this trajectory)
-    colour = browser.evaluate("viewer.scene_tree.find(['meshcat','forces','front_left','<object>'])"
-                              ".object.material.color.getHex()")
-    assert colour != 0x2ca02c
+    # the slip colour track drives the arrows' material: at a given time, the colour the
+    # browser shows is the one computed from that keyframe's slip
+    w = viz_trajectory.wheel_names[0]
+    k = 600  # keyframe (10 s)
+    colour = browser.evaluate(f"(function(){{viewer.animator.pause(); viewer.animator.seek({k / 60});"
+                              f"return viewer.scene_tree.find(['meshcat','forces','{w}','<object>'])"
+                              ".object.material.color.toArray();})()")
+    idx, _ = viz.keyframe_indices(viz_trajectory.t, 60.0)
+    np.testing.assert_allclose(colour, viz._slip_colors(viz_trajectory.slip[idx[k], 0]), atol=1e-3)
 
     out = os.environ.get("ROVER_DYN_README_SCREENSHOT")
     if out:  # `ROVER_DYN_README_SCREENSHOT=docs/img/replay.png pytest -k html_replay_draws`
