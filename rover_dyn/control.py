@@ -130,6 +130,7 @@ class Controller:
         self.tau = np.zeros(self.nv)
         self._constant = all(p.constant is not None for p in self.wheel_speed + self.steer)
         self._w_ref, self._d_ref = self.references(0.0)
+        self._Kv_free = None
 
     @property
     def wheel_speed(self):
@@ -161,7 +162,17 @@ class Controller:
     def update(self, dt: float) -> None:
         """Advance the drive integral state by one step (anti-windup: frozen when saturated)."""
         if self.active:
-            self.integral += np.where(self._drive_sat, 0.0, self._err) * dt
+            _integrate_error(self.integral, self._err, self._drive_sat, dt)
+
+    def velocity_jacobian(self) -> np.ndarray:
+        """∂tau/∂v (nv, nv) (cached while no torque saturates)."""
+        if self._drive_sat.any() or self._steer_sat.any():
+            return self.jacobians()[1]
+        if self._Kv_free is None:
+            sat = (self._drive_sat.copy(), self._steer_sat.copy())
+            self._Kv_free = self.jacobians()[1]
+            self._drive_sat[:], self._steer_sat[:] = sat
+        return self._Kv_free.copy()
 
     def damping_diagonal(self) -> np.ndarray:
         """-∂tau/∂v on the diagonal (nv,) [N m s/rad], >= 0: drive k_p, steer k_d, coupling c."""
@@ -228,3 +239,10 @@ def _motor_torques(q, v, active, w_ref, d_ref, drive_v, spin_sign, kp, ki, integ
         f = cpl_f[c, 2] * e + cpl_f[c, 3] * ed
         tau[cpl_i[c, 2]] -= f
         tau[cpl_i[c, 3]] += m * f
+
+
+@numba.njit(cache=True)
+def _integrate_error(integral, err, sat, dt):
+    for k in range(integral.shape[0]):
+        if not sat[k]:
+            integral[k] += err[k] * dt

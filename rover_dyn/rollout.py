@@ -15,8 +15,10 @@ One step (:meth:`RoverSystem.acceleration`), in the order of section V.A:
    the wheel body, the moments of the side force), plus a vertical damper
    F_z ← max(F_z − c_z v_n, 0) while in contact (c_z = 2500 N s/m by default, as the
    authors' own rover code);
-4. F_e, N_e: the wrench is rotated to the world and moved to each wheel joint's local
-   frame (Pinocchio ``fext``);
+4. F_e, N_e: the wrench is rotated to the world and moved to local joint frames
+   (Pinocchio ``fext``): the moment about the axle on the wheel body, the force and the
+   other moment components on its non-spinning parent (identical generalized forces,
+   see :func:`_wrench_to_fext`);
 5. eq. (19) by ABA (:func:`pinocchio.aba` with fext), then the integrator
    (:mod:`rover_dyn.integrators`) updates q, v on the manifold; slip ratio and slip angle
    are recomputed at the next step.
@@ -113,10 +115,23 @@ def _wheel_kinematics(Hs, J, v, support, axle_l, center_l, radius, t_kind, t_par
 
 
 @numba.njit(cache=True)
-def _wrench_to_fext(Hs, P, C, Fc, Mc, VN, H, c_z, Fw, Mw, fl):
-    """Vertical damping, contact frame -> world (Fw, Mw about the centre) -> joint-local
-    6-vectors fl (W,6) = (Rᵀ F, Rᵀ (M + (p − o) × F))."""
+def _wrench_to_fext(Hs, Hp, parent_of, P, C, AXLE, Fc, Mc, VN, H, c_z, Fw, Mw, f_wheel, f_parent):
+    """Vertical damping; contact frame -> world (Fw, Mw about the centre); split into
+    Pinocchio ``fext`` 6-vectors in local frames:
+
+    * f_wheel (W,6), on the wheel body: only the moment about the axle, (M·a) a
+      (the resistance torque −T and the axle part of the side-force moments);
+    * f_parent (P,6), on the non-spinning parent body (the steer strut, bogie...): the
+      force F at the centre and the moment's other components, accumulated per parent.
+
+    The centre lies on the spin axis, so this split gives exactly the generalized forces of
+    the whole wrench on the wheel body (the joint transmits them), while a wrench stored in
+    the parent's frame does not rotate with the spin (which keeps ``computeABADerivatives``
+    free of a spurious spin-angle dependence)."""
     nw = Hs.shape[0]
+    for i in range(f_parent.shape[0]):
+        for e in range(6):
+            f_parent[i, e] = 0.0
     for k in range(nw):
         if H[k] > 0.0:
             fz = Fc[k, 2] - c_z * VN[k]
@@ -124,13 +139,22 @@ def _wrench_to_fext(Hs, P, C, Fc, Mc, VN, H, c_z, Fw, Mw, fl):
         for i in range(3):
             Fw[k, i] = C[k, i, 0] * Fc[k, 0] + C[k, i, 1] * Fc[k, 1] + C[k, i, 2] * Fc[k, 2]
             Mw[k, i] = C[k, i, 0] * Mc[k, 0] + C[k, i, 1] * Mc[k, 1] + C[k, i, 2] * Mc[k, 2]
-        r0 = P[k, 0] - Hs[k, 0, 3]; r1 = P[k, 1] - Hs[k, 1, 3]; r2 = P[k, 2] - Hs[k, 2, 3]
-        m0 = Mw[k, 0] + r1 * Fw[k, 2] - r2 * Fw[k, 1]
-        m1 = Mw[k, 1] + r2 * Fw[k, 0] - r0 * Fw[k, 2]
-        m2 = Mw[k, 2] + r0 * Fw[k, 1] - r1 * Fw[k, 0]
+        # axle component -> wheel body (local frame: R^T a = axle_local)
+        m_ax = Mw[k, 0] * AXLE[k, 0] + Mw[k, 1] * AXLE[k, 1] + Mw[k, 2] * AXLE[k, 2]
         for i in range(3):
-            fl[k, i] = Hs[k, 0, i] * Fw[k, 0] + Hs[k, 1, i] * Fw[k, 1] + Hs[k, 2, i] * Fw[k, 2]
-            fl[k, 3 + i] = Hs[k, 0, i] * m0 + Hs[k, 1, i] * m1 + Hs[k, 2, i] * m2
+            f_wheel[k, i] = 0.0
+            f_wheel[k, 3 + i] = m_ax * (Hs[k, 0, i] * AXLE[k, 0] + Hs[k, 1, i] * AXLE[k, 1] + Hs[k, 2, i] * AXLE[k, 2])
+        mp0 = Mw[k, 0] - m_ax * AXLE[k, 0]
+        mp1 = Mw[k, 1] - m_ax * AXLE[k, 1]
+        mp2 = Mw[k, 2] - m_ax * AXLE[k, 2]
+        ip = parent_of[k]
+        r0 = P[k, 0] - Hp[ip, 0, 3]; r1 = P[k, 1] - Hp[ip, 1, 3]; r2 = P[k, 2] - Hp[ip, 2, 3]
+        m0 = mp0 + r1 * Fw[k, 2] - r2 * Fw[k, 1]
+        m1 = mp1 + r2 * Fw[k, 0] - r0 * Fw[k, 2]
+        m2 = mp2 + r0 * Fw[k, 1] - r1 * Fw[k, 0]
+        for i in range(3):
+            f_parent[ip, i] += Hp[ip, 0, i] * Fw[k, 0] + Hp[ip, 1, i] * Fw[k, 1] + Hp[ip, 2, i] * Fw[k, 2]
+            f_parent[ip, 3 + i] += Hp[ip, 0, i] * m0 + Hp[ip, 1, i] * m1 + Hp[ip, 2, i] * m2
 
 
 @numba.njit(cache=True)
@@ -289,12 +313,19 @@ class RoverSystem:
         self.VX, self.VY, self.OM, self.VN, self.sinkage = z1(), z1(), z1(), z1(), z1()
         self.Fc, self.Mc, self.slip, self.slip_angle = z3(), z3(), z1(), z1()
         self.force_world, self.moment_world, self.f_local = z3(), z3(), np.zeros((W, 6))
+        parents = [self.model.parents[j] for j in self.jids]
+        self.parent_ids = sorted(set(parents))
+        self.parent_of = np.array([self.parent_ids.index(p) for p in parents], dtype=np.int64)
+        self.Hp = np.zeros((len(self.parent_ids), 4, 4))
+        self.f_parent = np.zeros((len(self.parent_ids), 6))
         self.fext = pin.StdVec_Force()
         for _ in range(self.model.njoints):
             self.fext.append(pin.Force.Zero())
         self._fext_refs = [self.fext[j] for j in self.jids]
+        self._fext_parent_refs = [self.fext[j] for j in self.parent_ids]
         self.tau = np.zeros(self.nv)
-        self._oMi = self.data.oMi
+        self._placements = [self.data.oMi[j] for j in self.jids]
+        self._parent_placements = [self.data.oMi[j] for j in self.parent_ids]
         self._p = contact.params if contact is not None else None
 
     # ---------------- step 1: inputs
@@ -310,10 +341,11 @@ class RoverSystem:
         model, data = self.model, self.data
         pin.computeJointJacobians(model, data, q)
         self.J = J = np.array(data.J)  # world Jacobian (copy: later calls reuse data.J)
-        oMi = self._oMi
         Hs = self.Hs
-        for k, j in enumerate(self.jids):
-            Hs[k] = oMi[j].homogeneous
+        for k, placement in enumerate(self._placements):  # references into data.oMi
+            Hs[k] = placement.homogeneous
+        for k, placement in enumerate(self._parent_placements):
+            self.Hp[k] = placement.homogeneous
         code = _wheel_kinematics(Hs, J, v, self.support, self.axle_l, self.center_l, self.radius,
                                  self.t_kind, self.t_par, self.t_grid, self.centers, self.frames,
                                  self.VX, self.VY, self.OM, self.VN, self.sinkage, self.axles)
@@ -335,11 +367,13 @@ class RoverSystem:
             wheel_contact(self.contact, self.VX, self.VY, self.OM, self.sinkage, self.v_eps,
                           out=(self.Fc, self.Mc, self.slip, self.slip_angle))
         c_z = self.c_z if self.contact is not None else 0.0
-        _wrench_to_fext(Hs, self.centers, self.frames, self.Fc, self.Mc, self.VN, self.sinkage, c_z,
-                        self.force_world, self.moment_world, self.f_local)
-        fl = self.f_local
+        _wrench_to_fext(Hs, self.Hp, self.parent_of, self.centers, self.frames, self.axles, self.Fc, self.Mc,
+                        self.VN, self.sinkage, c_z, self.force_world, self.moment_world, self.f_local, self.f_parent)
+        fl, fp = self.f_local, self.f_parent
         for k, f in enumerate(self._fext_refs):
             f.vector = fl[k]
+        for k, f in enumerate(self._fext_parent_refs):
+            f.vector = fp[k]
 
     # ---------------- step 5 (eq. 19 by ABA)
     def acceleration(self, q, v, t) -> np.ndarray:
@@ -353,14 +387,14 @@ class RoverSystem:
         :meth:`acceleration` call: the velocity dependence that makes the step stiff (slip
         forces, the damper, motor and differential damping). Coriolis terms are left out."""
         model, data = self.model, self.data
-        dQ_dv = np.zeros((self.nv, self.nv))
         if self.contact is not None:
-            dQ_dv += self._contact_jacobians(q, with_h=False)[1]
+            dQ_dv = self._contact_jacobians(q, with_h=False)[1]
+        else:
+            dQ_dv = np.zeros((self.nv, self.nv))
         if self.controller is not None:
-            dQ_dv += self.controller.jacobians()[1]
+            dQ_dv += self.controller.velocity_jacobian()
         pin.computeMinverse(model, data, q)
-        Minv = np.triu(data.Minv) + np.triu(data.Minv, 1).T
-        return Minv @ dQ_dv
+        return _sym_upper_matmul(data.Minv, dQ_dv)
 
     def velocity_operator(self, q, v, t, dt: float, refresh_every: int = 10) -> np.ndarray:
         """S = (I − dt A_v^stiff)⁻¹, refreshed every ``refresh_every`` calls (and every call
@@ -369,8 +403,7 @@ class RoverSystem:
         as it changes slowly (a W-method)."""
         low_speed = self.contact is not None and _low_speed(self.VX, self.OM, self.radius, self.sinkage, 20.0 * self.v_eps)
         if self._S is None or self._S_dt != dt or self._S_age >= (max(1, refresh_every // 5) if low_speed else refresh_every):
-            A = self.stiff_velocity_jacobian(q)
-            self._S = np.linalg.inv(np.eye(self.nv) - dt * A)
+            self._S = _implicit_operator(self.stiff_velocity_jacobian(q), dt)
             self._S_dt = dt
             self._S_age = 0
             self.jacobian_refreshes += 1
@@ -426,19 +459,67 @@ class RoverSystem:
     def kinetic_energy(self, q, v) -> float:
         return float(pin.computeKineticEnergy(self.model, self.data, q, v))
 
-    def stable_dt_estimate(self, q, v, t) -> float:
-        """Largest dt for which explicit (symplectic) Euler is linearly stable at (q, v):
-        min over eigenvalues λ of [[0, I], [A_q, A_v]] with Re λ < 0 of −2 Re λ / |λ|², times 0.5."""
+    def stability_limit(self, q, v, t, method: str = "symplectic") -> float:
+        """Largest dt [s] for which an explicit method is linearly stable at (q, v): the
+        eigenvalues λ of [[0, I], [A_q, A_v]] (:meth:`linearize`) must satisfy
+        |R(dt λ)| <= 1 with R the method's stability function (forward Euler 1 + z for
+        ``symplectic``, the degree-4 Taylor polynomial for ``rk4``). NaN if unavailable."""
         try:
             _, A_q, A_v = self.linearize(q, v, t)
         except Exception:  # noqa: BLE001 - a diagnostic must not mask the original error
             return float("nan")
         nv = self.nv
         A = np.block([[np.zeros((nv, nv)), np.eye(nv)], [A_q, A_v]])
+        if not np.isfinite(A).all():
+            return float("nan")
         lam = np.linalg.eigvals(A)
-        lam = lam[np.isfinite(lam) & (np.abs(lam) > 1e-9)]
-        cand = [-2.0 * l.real / abs(l) ** 2 for l in lam if l.real < 0]
-        return 0.5 * min(cand) if cand else float("nan")
+        lam = lam[np.abs(lam) > 1e-9]
+        if lam.size == 0:
+            return float("inf")
+        if method == "rk4":
+            R = lambda z: 1 + z + z**2 / 2 + z**3 / 6 + z**4 / 24  # noqa: E731
+        else:
+            R = lambda z: 1 + z  # noqa: E731
+        stable = lambda h: bool(np.all(np.abs(R(h * lam)) <= 1.0 + 1e-9))  # noqa: E731
+        if np.any(lam.real > 1e-9):  # a genuinely unstable mode (tipping...): no dt fixes it
+            lam = lam[lam.real <= 1e-9]
+            if lam.size == 0:
+                return float("inf")
+        hi = 1.0
+        if stable(hi):
+            return hi
+        lo = 0.0
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            if stable(mid):
+                lo = mid
+            else:
+                hi = mid
+        return lo
+
+
+@numba.njit(cache=True)
+def _sym_upper_matmul(U, B):
+    """(U_sym) @ B where U holds a symmetric matrix in its upper triangle (Pinocchio's Minv)."""
+    n = U.shape[0]
+    out = np.zeros((n, B.shape[1]))
+    for i in range(n):
+        for k in range(n):
+            uik = U[i, k] if k >= i else U[k, i]
+            if uik != 0.0:
+                for j in range(B.shape[1]):
+                    out[i, j] += uik * B[k, j]
+    return out
+
+
+@numba.njit(cache=True)
+def _implicit_operator(A, dt):
+    """(I - dt A)^-1."""
+    n = A.shape[0]
+    L = -dt * A
+    for i in range(n):
+        L[i, i] += 1.0
+    return np.linalg.inv(L)
 
 
 @numba.njit(cache=True)
@@ -628,23 +709,49 @@ def energy_bound(system: RoverSystem, scenario_speed: float) -> float:
     return 100.0 * max(m * 9.81 * r, ke_cmd, 1.0)
 
 
+#: Chatter detection: accelerations above this [m/s², rad/s²] that reverse at every step.
+CHATTER_ACCEL = 0.05
+#: Number of consecutive checks showing chatter before a rollout is declared diverged.
+CHATTER_CHECKS = 3
+
+
+def _chatter(v2, v1, v0, dt) -> bool:
+    """True if the last two velocity increments reverse (cos < -0.5) with |Δv|/dt above
+    CHATTER_ACCEL: a mode oscillating at the step frequency, which no resolved solution does."""
+    d1 = v0 - v1
+    d0 = v1 - v2
+    n1 = float(np.linalg.norm(d1))
+    n0 = float(np.linalg.norm(d0))
+    if n1 < CHATTER_ACCEL * dt or n0 < CHATTER_ACCEL * dt:
+        return False
+    return float(d1 @ d0) < -0.5 * n1 * n0
+
+
 def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, integrator: str = "semi_implicit",
         record_every: int = 0, recorder: _Recorder | None = None, energy_limit: float = float("inf"),
         check_every: int = 50):
     """Integrate from (q0, v0) at t0 for ``duration`` [s]; returns (q, v, steps).
 
-    Raises DivergenceError (with a suggested dt) on a non-finite state, a buried wheel or
-    kinetic energy above ``energy_limit``.
+    Every ``check_every`` steps: the state must be finite, the kinetic energy below
+    ``energy_limit`` and the velocity free of step-frequency chatter (a numerically unstable
+    mode that saturates instead of blowing up: two consecutive increments of opposite
+    direction, for CHATTER_CHECKS checks in a row). Otherwise, and when a wheel is buried
+    (h >= r), raises DivergenceError with a suggested dt (``err.suggested_dt``).
     """
-    step = integrators.get_integrator(integrator).step
+    method = integrators.get_integrator(integrator)
+    step = method.step
+    explicit = integrator in ("symplectic", "rk4")
+    stability_every = max(1, int(round(1.0 / dt)))  # explicit methods: linear check every second
     n = int(round(duration / dt))
     q, v = np.array(q0, dtype=float), np.array(v0, dtype=float)
     ctrl = system.controller
-    q_prev, v_prev, t = q, v, t0
+    q_prev, v_prev, v_prev2, t = q, v, v, t0
+    chatter_count = 0
+    dt_max = float("nan")
     try:
         for i in range(n):
             t = t0 + i * dt
-            q_prev, v_prev = q, v
+            q_prev, v_prev2, v_prev = q, v_prev, v
             q, v = step(system, q, v, t, dt)
             if ctrl is not None:
                 ctrl.update(dt)
@@ -656,12 +763,27 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
                 ke = system.kinetic_energy(q, v)
                 if ke > energy_limit:
                     raise DivergenceError(f"kinetic energy {ke:.4g} J exceeds the bound {energy_limit:.4g} J")
+                if i >= 2 and _chatter(v_prev2, v_prev, v, dt):
+                    chatter_count += 1
+                    if chatter_count >= CHATTER_CHECKS:
+                        raise DivergenceError("the velocity oscillates at the step frequency (unresolved stiff mode)")
+                else:
+                    chatter_count = 0
+            if explicit and system.contact is not None and i % stability_every == stability_every - 1:
+                dt_max = system.stability_limit(q, v, t + dt, integrator)
+                if math.isfinite(dt_max) and dt > dt_max:
+                    raise DivergenceError(f"dt is beyond the linear stability limit {dt_max:.3g} s of {integrator} "
+                                          "at the current state (the result would be a bounded but wrong solution)")
     except DivergenceError as exc:
-        est = system.stable_dt_estimate(q_prev, v_prev, t) if np.isfinite(v_prev).all() else float("nan")
-        suggested = min(dt / 4.0, est) if math.isfinite(est) else dt / 4.0
+        if explicit:
+            if not math.isfinite(dt_max) and np.isfinite(v_prev).all():
+                dt_max = system.stability_limit(q_prev, v_prev, t, integrator)
+            suggested = 0.8 * dt_max if math.isfinite(dt_max) and dt_max < dt else dt / 4.0
+        else:
+            suggested = dt / 2.0 if integrator == "implicit" else dt / 4.0
         msg = (f"rollout diverged at t = {t:.4g} s with dt = {dt:g} s ({integrator}): {exc}. "
-               f"Suggested dt <= {suggested:.3g} s (linear stability estimate {est:.3g} s)"
-               + ("" if integrator == "implicit" else ", or integrator='implicit'"))
+               f"Suggested dt <= {suggested:.3g} s"
+               + ("" if integrator == "implicit" else ", or integrator='implicit' (stable at dt = 10 ms)"))
         err = DivergenceError(msg)
         err.suggested_dt = suggested
         err.t = t
