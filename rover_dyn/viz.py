@@ -158,7 +158,9 @@ class ComparisonPath:
 
 def load_comparison_path(path) -> ComparisonPath:
     """Read a second path: a Trajectory .npz (its base pose), a .npy (M, 3|4) array, or a
-    .csv with columns x, y, yaw (or t, x, y, yaw), one header row allowed."""
+    .csv with columns x, y, yaw (or t, x, y, yaw) -- with a header, the columns are found by
+    name (``t``/``t_s``, ``x``/``x_m``, ``y``/``y_m``, ``yaw``/``yaw_rad``), so the CSV of a
+    :class:`rover_dyn.bicycle.BicycleTrajectory` reads as it is."""
     path = Path(path)
     if not path.exists():
         raise DataError(f"comparison path file {path} does not exist")
@@ -170,8 +172,18 @@ def load_comparison_path(path) -> ComparisonPath:
     elif path.suffix == ".csv":
         with open(path) as fh:
             first = fh.readline()
-        skip = 0 if _is_number_row(first) else 1
-        arr = np.loadtxt(path, delimiter=",", skiprows=skip, ndmin=2)
+        if _is_number_row(first):
+            arr = np.loadtxt(path, delimiter=",", ndmin=2)
+        else:
+            names = [h.strip().lower() for h in first.strip().split(",")]
+            table = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+            cols = []
+            for options in (("t", "t_s"), ("x", "x_m"), ("y", "y_m"), ("yaw", "yaw_rad")):
+                found = [names.index(o) for o in options if o in names]
+                cols.append(found[0] if found else None)
+            if any(c is None for c in cols[1:]):
+                raise DataError(f"{path}: header {names} lacks x, y or yaw (x/x_m, y/y_m, yaw/yaw_rad)")
+            arr = table[:, [c for c in cols if c is not None]]
     else:
         raise UnknownNameError("comparison path format", path.suffix, [".npz", ".npy", ".csv"])
     arr = np.asarray(arr, dtype=float)
@@ -180,6 +192,21 @@ def load_comparison_path(path) -> ComparisonPath:
     if arr.shape[1] == 4:
         return ComparisonPath(arr[:, 1:], arr[:, 0], name=path.stem)
     return ComparisonPath(arr, None, name=path.stem)
+
+
+def comparison_path(obj, name: str | None = None) -> ComparisonPath:
+    """A ComparisonPath from a Trajectory, anything with ``t`` and ``pose()`` (a
+    :class:`rover_dyn.bicycle.BicycleTrajectory`), an (M, 3) pose array, or a file path."""
+    if isinstance(obj, ComparisonPath):
+        return obj
+    if isinstance(obj, Trajectory):
+        return ComparisonPath(obj.base_pose_planar(), obj.t, name=name or "trajectory")
+    if callable(getattr(obj, "pose", None)):
+        return ComparisonPath(obj.pose(), getattr(obj, "t", None),
+                              name=name or type(obj).__name__.replace("Trajectory", "").lower() or "path")
+    if isinstance(obj, (str, Path)):
+        return load_comparison_path(obj)
+    return ComparisonPath(np.asarray(obj, dtype=float), None, name=name or "path")
 
 
 def _is_number_row(line: str) -> bool:
@@ -638,7 +665,7 @@ class _Scene:
         self.vis = vis
         self.traj = traj
         self.style = style or SceneStyle()
-        self.compare = compare
+        self.compare = None if compare is None else comparison_path(compare)
         self.model, self.visual_model = load_rover_visuals(urdf, nq=int(np.shape(traj.q)[1]))
         _check_trajectory(traj, self.model)
         self.height = terrain_height_function(terrain)
@@ -886,7 +913,7 @@ def _quat_matrix(q):
 # --------------------------------------------------------------------------------------
 
 def replay_html(traj: Trajectory, urdf=None, terrain="meta", style: SceneStyle | None = None,
-                compare: ComparisonPath | None = None, fps: float = DEFAULT_FPS,
+                compare=None, fps: float = DEFAULT_FPS,
                 show_rover: bool = True) -> str:
     """HTML text of a self-contained replay (see :func:`write_html`)."""
     meshcat = _require_meshcat()
@@ -902,7 +929,7 @@ def replay_html(traj: Trajectory, urdf=None, terrain="meta", style: SceneStyle |
         vis["rover"].set_property("visible", False)
     html = vis.static_html()
     return html.replace('<script id="embedded-json">',
-                        _legend_html(traj, scene.scales, compare) + '<script id="embedded-json">', 1)
+                        _legend_html(traj, scene.scales, scene.compare) + '<script id="embedded-json">', 1)
 
 
 def _legend_html(traj: Trajectory, scales: _Scales, compare) -> str:
@@ -924,7 +951,7 @@ def _legend_html(traj: Trajectory, scales: _Scales, compare) -> str:
 
 
 def write_html(traj: Trajectory, path, urdf=None, terrain="meta", style: SceneStyle | None = None,
-               compare: ComparisonPath | None = None, fps: float = DEFAULT_FPS,
+               compare=None, fps: float = DEFAULT_FPS,
                show_rover: bool = True) -> Path:
     """Write a self-contained HTML replay of ``traj`` to ``path`` (atomically); return it.
 
@@ -935,7 +962,9 @@ def write_html(traj: Trajectory, path, urdf=None, terrain="meta", style: SceneSt
     as written by :func:`rover_dyn.rollout.simulate`; relative paths are tried against the
     repository too). terrain: "meta" reads the terrain description from the meta the same
     way; otherwise see :func:`terrain_height_function`.
-    compare: an optional second path (:class:`ComparisonPath`).
+    compare: an optional second path, drawn as a blue ribbon with a box moving along it:
+    a :class:`ComparisonPath`, a BicycleTrajectory, a Trajectory, an (M, 3) x, y, yaw array
+    or a file (see :func:`comparison_path`).
     """
     html = replay_html(traj, urdf, terrain, style, compare, fps, show_rover)
     path = Path(path)
@@ -1108,7 +1137,7 @@ class LiveView:
     """
 
     def __init__(self, traj: Trajectory, urdf=None, terrain="meta", port: int | None = None,
-                 style: SceneStyle | None = None, compare: ComparisonPath | None = None):
+                 style: SceneStyle | None = None, compare=None):
         meshcat = _require_meshcat()
         urdf = _resolve_urdf(traj, urdf)
         if isinstance(terrain, str) and terrain == "meta":
@@ -1199,8 +1228,10 @@ def register_cli(subparsers):
     p.add_argument("--port", type=int, help="HTTP port of the live viewer on 127.0.0.1 "
                    "(default: a free one)")
     p.add_argument("--fps", type=float, default=DEFAULT_FPS, help="replay keyframes per second")
-    p.add_argument("--compare", metavar="FILE", help="second path to draw: trajectory .npz, or "
-                   ".npy/.csv with columns x, y, yaw (or t, x, y, yaw)")
+    p.add_argument("--compare", metavar="FILE", help="second path to draw: trajectory .npz, "
+                   ".npy (x, y, yaw or t, x, y, yaw), or .csv (e.g. a bicycle-model trajectory CSV)")
+    p.add_argument("--terrain", metavar="SPEC", help="terrain to draw: flat[:z0] or "
+                   "slope:<deg>[:<uphill_yaw_deg>] (default: the trajectory's meta)")
     p.add_argument("--stream", action="store_true", help="live: send states from Python in "
                    "real time instead of playing the replay in the browser")
     p.add_argument("--hold", type=float, default=None, metavar="SECONDS",
@@ -1214,14 +1245,18 @@ def run(args) -> int:
         raise DataError(f"trajectory file {path} does not exist")
     traj = Trajectory.load_npz(path)
     compare = load_comparison_path(args.compare) if args.compare else None
+    terrain = args.terrain if args.terrain else "meta"
     if args.html:
         t0 = time.perf_counter()
-        out = write_html(traj, args.html, urdf=args.urdf, compare=compare, fps=args.fps)
+        out = write_html(traj, args.html, urdf=args.urdf, terrain=terrain, compare=compare, fps=args.fps)
         n_frames = len(keyframe_indices(traj.t, args.fps)[0])
+        took = time.perf_counter() - t0
+        rollout = traj.meta.get("wall_s") if isinstance(traj.meta, dict) else None
+        versus = f"; the rollout stepped for {rollout:.2f} s" if isinstance(rollout, (int, float)) else ""
         print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {n_frames} keyframes at "
-              f"{args.fps:g} fps, {time.perf_counter() - t0:.2f} s)")
+              f"{args.fps:g} fps, {took:.2f} s{versus})")
         return 0
-    live = LiveView(traj, args.urdf, port=args.port, compare=compare)
+    live = LiveView(traj, args.urdf, terrain=terrain, port=args.port, compare=compare)
     try:
         print(f"meshcat viewer: {live.url}  (Ctrl-C to stop)", flush=True)
         if args.stream:

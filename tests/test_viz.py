@@ -256,6 +256,22 @@ def test_comparison_path_from_files_and_in_the_scene(viz_short_trajectory, tmp_p
     body = _clip(scene.animation(), "/meshcat/compare/body")
     idx, tk = viz.keyframe_indices(traj.t, 60.0)
     np.testing.assert_allclose(body["position"][:, 1], np.interp(tk, traj.t, pose[:, 1]), atol=1e-12)
+    # a bicycle-model CSV (named columns, extra ones ignored) and an object with pose()
+    header = "t_s,x_m,y_m,yaw_rad,u_m_s"
+    np.savetxt(tmp_path / "bt.csv", np.column_stack([traj.t, pose, traj.t * 0]), delimiter=",",
+               header=header, comments="")
+    from_bt = viz.load_comparison_path(tmp_path / "bt.csv")
+    np.testing.assert_allclose(from_bt.pose, pose)
+    np.testing.assert_allclose(from_bt.t, traj.t)
+
+    class Bicycle:
+        t = traj.t
+
+        def pose(self):
+            return pose
+    assert viz.comparison_path(Bicycle()).pose.shape == pose.shape
+    html = viz.replay_html(traj, ROVER4_URDF, compare=Bicycle())
+    assert "/meshcat/compare/trail" in viz.scene_paths(html) and "blue ribbon and box" in html
     with pytest.raises(DataError, match="shape"):
         viz.ComparisonPath(np.zeros((5, 2)))
     with pytest.raises(UnknownNameError, match=".csv"):
@@ -373,7 +389,8 @@ def test_cli_view_writes_html(viz_short_trajectory, tmp_path, capsys):
     assert cli.main(["view", str(npz), "--urdf", str(ROVER4_URDF), "--html", str(out)]) == 0
     assert "121 keyframes at 60 fps" in capsys.readouterr().out
     assert "/meshcat/rover/visuals/base_link_0" in viz.scene_paths(out.read_text())
-    # the URDF from the trajectory's meta (relative to the repository)
-    assert cli.main(["view", str(npz), "--html", str(out), "--fps", "30"]) == 0
+    # the URDF from the trajectory's meta (relative to the repository), a terrain override
+    assert cli.main(["view", str(npz), "--html", str(out), "--fps", "30", "--terrain", "slope:5"]) == 0
+    assert "61 keyframes at 30 fps" in capsys.readouterr().out
     assert cli.main(["view", str(tmp_path / "missing.npz"), "--html", str(out)]) == 2
     assert "does not exist" in capsys.readouterr().err
