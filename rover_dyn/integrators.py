@@ -17,7 +17,9 @@ Methods:
   (refreshed every 10 steps, and every step at low wheel speed): a W-method, first order
   whatever the Jacobian, and costing one (nv, nv) mat-vec per step between refreshes.
   The vertical soil *stiffness* stays explicit (ω_n dt ≈ 0.1 at 1 ms).
-* ``rk4`` (order 4): classical Runge–Kutta, stages combined in the tangent space at q.
+* ``rk4`` (order 4): classical Runge–Kutta in the Munthe-Kaas form (stages in the tangent
+  space at q, with dexp⁻¹ from ``pin.dIntegrate``; a naive combination of stage
+  velocities from different tangent spaces is only second order, measured).
   Explicit: stable only for dt well below the contact time constants (~0.1 ms on soil);
   for smooth problems (no soil) and convergence checks.
 * ``implicit`` (order 1, L-stable): linearly implicit Euler with the full Jacobians
@@ -49,19 +51,33 @@ def symplectic_euler(system, q, v, t, dt):
     return pin.integrate(system.model, q, v_next * dt), v_next
 
 
+def _dexp_inv(model, q, theta, v):
+    """θ̇ for q(t) = q ⊕ θ(t) moving with velocity v at q ⊕ θ: solve (∂(q ⊕ θ)/∂θ) θ̇ = v
+    (Runge–Kutta–Munthe-Kaas: the stages live in the tangent space at q)."""
+    if not theta.any():
+        return v
+    J = pin.dIntegrate(model, q, theta, pin.ArgumentPosition.ARG1)
+    return np.linalg.solve(J, v)
+
+
 def rk4(system, q, v, t, dt):
+    """Classical RK4 on the manifold in the Munthe-Kaas form: θ ∈ T_q, q(t) = q ⊕ θ(t),
+    θ̇ = dexp⁻¹_θ(v); stages and the update of θ are ordinary RK4 in T_q (order 4)."""
     model = system.model
     k1v = system.acceleration(q, v, t).copy()
     k1q = v
+    th2 = 0.5 * dt * k1q
     v2 = v + 0.5 * dt * k1v
-    k2q = v2
-    k2v = system.acceleration(pin.integrate(model, q, 0.5 * dt * k1q), v2, t + 0.5 * dt).copy()
+    k2v = system.acceleration(pin.integrate(model, q, th2), v2, t + 0.5 * dt).copy()
+    k2q = _dexp_inv(model, q, th2, v2)
+    th3 = 0.5 * dt * k2q
     v3 = v + 0.5 * dt * k2v
-    k3q = v3
-    k3v = system.acceleration(pin.integrate(model, q, 0.5 * dt * k2q), v3, t + 0.5 * dt).copy()
+    k3v = system.acceleration(pin.integrate(model, q, th3), v3, t + 0.5 * dt).copy()
+    k3q = _dexp_inv(model, q, th3, v3)
+    th4 = dt * k3q
     v4 = v + dt * k3v
-    k4q = v4
-    k4v = system.acceleration(pin.integrate(model, q, dt * k3q), v4, t + dt).copy()
+    k4v = system.acceleration(pin.integrate(model, q, th4), v4, t + dt).copy()
+    k4q = _dexp_inv(model, q, th4, v4)
     dq = (dt / 6.0) * (k1q + 2.0 * k2q + 2.0 * k3q + k4q)
     v_next = v + (dt / 6.0) * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
     return pin.integrate(model, q, dq), v_next

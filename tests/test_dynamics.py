@@ -1,0 +1,204 @@
+"""Forward dynamics (eq. 19) and integrators: identities between algorithms, analytic
+cases, invariants, measured order of convergence."""
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import pytest
+
+from rover_dyn import forward_dynamics
+from rover_dyn.dynamics import forward_dynamics_dense, mass_matrix, total_energy
+from rover_dyn.errors import ParameterError, UnknownNameError
+from rover_dyn.rollout import RoverSystem, run
+from rover_dyn.terrain import Flat
+from rover_dyn.vehicle import load_centauro, load_vehicle
+
+REPO = Path(__file__).resolve().parents[1]
+URDFS = sorted((REPO / "urdf").glob("*.urdf"))
+
+
+def _random_state(model, rng):
+    q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+    v = rng.normal(size=model.nv)
+    tau = rng.normal(size=model.nv) * 5.0
+    return q, v, tau
+
+
+def _random_wrenches(model, rng, n=4):
+    bodies = [f.name for f in model.frames if f.type == pin.FrameType.BODY]
+    picks = rng.choice(len(bodies), size=n, replace=False)
+    return [(bodies[i], rng.normal(size=3), rng.normal(size=3) * 50.0, rng.normal(size=3) * 5.0) for i in picks]
+
+
+def _reference_acceleration(model, q, v, tau, wrenches):
+    """M⁻¹ (τ − h + Σ Jᵀ f) with M from CRBA, h from RNEA(q, v, 0), and J the world Jacobian
+    of each application point (built here from getJointJacobian, independent of fext)."""
+    data = model.createData()
+    M = mass_matrix(model, data, q)
+    h = pin.rnea(model, data, q, v, np.zeros(model.nv))
+    pin.computeJointJacobians(model, data, q)
+    Q = np.zeros(model.nv)
+    for link, p, F, Mo in wrenches:
+        j = model.frames[model.getBodyId(link)].parentJoint
+        J = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.WORLD)  # about the world origin
+        J_lin_p = J[:3] - pin.skew(p) @ J[3:]  # velocity of the point p: v_O + w x p
+        Q += J_lin_p.T @ F + J[3:].T @ Mo
+    return np.linalg.solve(M, tau - h + Q)
+
+
+@pytest.mark.parametrize("loader", [*(lambda p=p: load_vehicle(p) for p in URDFS), load_centauro],
+                         ids=[*(p.stem for p in URDFS), "centauro"])
+def test_aba_equals_dense_solve_with_wrenches(loader):
+    model = loader().model
+    rng = np.random.default_rng(7)
+    for _ in range(10):
+        q, v, tau = _random_state(model, rng)
+        wrenches = _random_wrenches(model, rng)
+        a = forward_dynamics(model, q, v, tau, wrenches)
+        a_ref = _reference_acceleration(model, q, v, tau, wrenches)
+        assert np.linalg.norm(a - a_ref) <= 1e-9 * max(1.0, np.linalg.norm(a_ref))
+        a_dense = forward_dynamics_dense(model, q, v, tau, wrenches)
+        assert np.linalg.norm(a_dense - a_ref) <= 1e-9 * max(1.0, np.linalg.norm(a_ref))
+
+
+def test_wheel_wrench_split_gives_the_same_accelerations():
+    """The rollout applies the axle moment to the wheel and the rest of the wheel wrench to
+    its non-spinning parent; with the centre on the spin axis this is the same eq. (19)."""
+    vehicle = load_vehicle(REPO / "urdf/rocker_bogie6.urdf")
+    model = vehicle.model
+    rng = np.random.default_rng(3)
+    for w in vehicle.wheels:
+        q, v, tau = _random_state(model, rng)
+        data = model.createData()
+        pin.forwardKinematics(model, data, q)
+        M_wheel = data.oMi[w.joint_id]
+        centre = M_wheel.act(w.center_local)
+        axle = M_wheel.rotation @ w.axle_local
+        F, Mo = rng.normal(size=3) * 40.0, rng.normal(size=3) * 3.0
+        m_ax = (Mo @ axle) * axle
+        parent_body = next(f.name for f in model.frames
+                           if f.type == pin.FrameType.BODY and f.parentJoint == model.parents[w.joint_id])
+        whole = forward_dynamics(model, q, v, tau, [(w.name, centre, F, Mo)])
+        split = forward_dynamics(model, q, v, tau, [(w.name, centre, np.zeros(3), m_ax),
+                                                    (parent_body, centre, F, Mo - m_ax)])
+        assert np.allclose(whole, split, rtol=1e-10, atol=1e-9)
+
+
+def test_forward_dynamics_rejects_bad_input():
+    model = load_vehicle(REPO / "urdf/rover4.urdf").model
+    q, v = pin.neutral(model), np.zeros(model.nv)
+    with pytest.raises(ParameterError, match="v"):
+        forward_dynamics(model, q, np.zeros(3), None)
+    with pytest.raises(ParameterError, match="force_world"):
+        forward_dynamics(model, q, v, None, [("base_link", np.zeros(3), [1.0, np.nan, 0.0], np.zeros(3))])
+    with pytest.raises(UnknownNameError, match="base_link"):
+        forward_dynamics(model, q, v, None, [("no_such_link", np.zeros(3), np.zeros(3), np.zeros(3))])
+
+
+def _free_system(urdf="urdf/rover4.urdf", gravity=True):
+    vehicle = load_vehicle(REPO / urdf)
+    return RoverSystem(vehicle, contact=None, terrain=Flat(-1e3), controller=None, gravity=gravity)
+
+
+def test_free_fall_is_exact():
+    """No contact: the CoM accelerates at g for any state (spinning wheels, tumbling), and
+    RK4 integrates the parabola exactly (it is exact on quadratics)."""
+    system = _free_system()
+    model, data = system.model, system.data
+    rng = np.random.default_rng(11)
+    g = model.gravity.linear
+    for _ in range(5):
+        q, v, _ = _random_state(model, rng)
+        a = system.acceleration(q, v, 0.0).copy()
+        pin.centerOfMass(model, data, q, v, a)
+        assert np.allclose(data.acom[0], g, atol=1e-10)
+    q0 = load_vehicle(REPO / "urdf/rover4.urdf").q_reference.copy()
+    q0[2] = 10.0
+    v0 = np.zeros(model.nv)
+    v0[0] = 0.3  # a horizontal throw
+    T = 0.5
+    q, v, _ = run(system, q0, v0, 0.0, T, 1e-3, "rk4")
+    c0 = pin.centerOfMass(model, data, q0)
+    c1 = pin.centerOfMass(model, data, q)
+    expected = c0 + np.array([0.3 * T, 0.0, 0.0]) + 0.5 * g * T**2
+    assert np.allclose(c1, expected, atol=1e-10)
+
+
+def _tumble_state(system, rng):
+    q = load_vehicle(REPO / "urdf/rover4.urdf").q_reference.copy()
+    q[2] = 10.0
+    v = rng.normal(size=system.nv) * 0.5
+    v[3:6] = [0.8, -0.5, 1.1]
+    return q, v
+
+
+def test_energy_conserved_without_soil_or_damping():
+    """A tumbling rover with spinning wheels, no contact, no motors: total energy is constant
+    to the integrator's accuracy (RK4: tiny; symplectic Euler: bounded, O(dt))."""
+    system = _free_system()
+    rng = np.random.default_rng(5)
+    q0, v0 = _tumble_state(system, rng)
+    E0 = total_energy(system.model, system.data, q0, v0)
+    q, v, _ = run(system, q0, v0, 0.0, 1.0, 1e-3, "rk4")
+    assert abs(total_energy(system.model, system.data, q, v) - E0) < 1e-7 * abs(E0)
+    q, v, _ = run(system, q0, v0, 0.0, 1.0, 1e-3, "symplectic")
+    assert abs(total_energy(system.model, system.data, q, v) - E0) < 1e-2 * abs(E0)
+
+
+def _fit_order(dts, errors):
+    slope, _ = np.polyfit(np.log(dts), np.log(errors), 1)
+    return slope
+
+
+@pytest.mark.parametrize("method,order", [("symplectic", 1), ("semi_implicit", 1), ("rk4", 4), ("implicit", 1)])
+def test_convergence_order_measured(method, order):
+    """End-state error against a fine RK4 reference, fitted log(error) vs log(dt)."""
+    system = _free_system(gravity=True)
+    rng = np.random.default_rng(2)
+    q0, v0 = _tumble_state(system, rng)
+    T = 0.4
+    q_ref, v_ref, _ = run(system, q0, v0, 0.0, T, 2.5e-4, "rk4")
+    dts = np.array([0.02, 0.01, 0.005, 0.0025]) if method == "rk4" else np.array([4e-3, 2e-3, 1e-3, 5e-4])
+    errs = []
+    for dt in dts:
+        q, v, _ = run(system, q0, v0, 0.0, T, float(dt), method)
+        errs.append(np.linalg.norm(pin.difference(system.model, q_ref, q)) + np.linalg.norm(v - v_ref))
+    p = _fit_order(dts, np.array(errs))
+    assert abs(p - order) < 0.3, (method, p, errs)
+
+
+def test_energy_error_of_rk4_has_order_four():
+    system = _free_system()
+    rng = np.random.default_rng(9)
+    q0, v0 = _tumble_state(system, rng)
+    E0 = total_energy(system.model, system.data, q0, v0)
+    dts = np.array([0.04, 0.02, 0.01])
+    errs = []
+    for dt in dts:
+        q, v, _ = run(system, q0, v0, 0.0, 0.8, float(dt), "rk4")
+        errs.append(abs(total_energy(system.model, system.data, q, v) - E0))
+    assert _fit_order(dts, np.array(errs)) > 3.5
+
+
+def test_linearization_matches_finite_differences():
+    """linearize(): A_v of eq. (19) on soil against central differences of the acceleration."""
+    from rover_dyn.rollout import Scenario, build_system, initial_state
+
+    sc = Scenario(steer_deg=10.0, settle_s=0.0)
+    system, steer = build_system(sc)
+    q, v = initial_state(system, sc, steer)
+    q, v, _ = run(system, q, v, 0.0, 1.0, 1e-3)  # moving, in contact
+    a, A_q, A_v = system.linearize(q, v, 0.0)
+    eps = 1e-7
+    A_v_fd = np.zeros_like(A_v)
+    for i in range(system.nv):
+        dv = np.zeros(system.nv)
+        dv[i] = eps
+        ap = system.acceleration(q, v + dv, 0.0).copy()
+        am = system.acceleration(q, v - dv, 0.0).copy()
+        A_v_fd[:, i] = (ap - am) / (2 * eps)
+    scale = np.abs(A_v_fd).max()
+    assert np.abs(A_v - A_v_fd).max() < 2e-3 * scale
