@@ -29,6 +29,8 @@ Definitions used throughout:
   squares over the speeds of each steering angle (ρ_0 the fitted zero-speed radius),
   i.e. ρ = ρ_0 (1 + K_eff v²), the form of eq. (1); the low-speed ratio ρ_0/ρ_kin is
   reported beside it (on loose soil it, not K_eff v², dominates);
+* speed trend of a steering angle: understeer / oversteer if |K_eff| v_max² exceeds the
+  tolerance over the speeds swept, else neutral;
 * classification of a cell: understeer if ρ_all_wheel / ρ_kin > 1 + tol, oversteer if
   < 1 − tol, else neutral (tol = 2 %).
 """
@@ -49,6 +51,8 @@ from .soil import soil_preset, soil_preset_names
 
 #: A heading change below this in the steady window counts as straight driving [rad].
 STRAIGHT_YAW = math.radians(0.5)
+#: A steady radius beyond this counts as straight driving (crab steering) [m].
+STRAIGHT_RADIUS = 1e3
 #: Tolerance of the understeer / oversteer classification (relative radius).
 CLASSIFY_TOL = 0.02
 
@@ -184,11 +188,18 @@ class SteerResult:
 def _model_summary(t, x, y, yaw, speed, yaw_rate, body_slip, steady_frac):
     st = _steady(t, steady_frac)
     circ = fit_circle(x[st], y[st], yaw[st])
+    r_rates = _radius_from_rates(speed[st], yaw_rate[st])
+    if math.isfinite(circ.radius):
+        radius, method = circ.radius, "circle fit"
+    elif abs(r_rates) <= STRAIGHT_RADIUS:  # arc too short for a circle fit: speed / yaw rate
+        radius, method = r_rates, "speed / yaw rate (arc < 0.5 deg)"
+    else:
+        radius, method = math.inf, "straight"
     return {"final": {"t_s": float(t[-1]), "x_m": float(x[-1]), "y_m": float(y[-1]),
                       "heading_deg": math.degrees(float(yaw[-1]))},
-            "steady_radius_m": circ.radius, "circle_fit": {"xc_m": circ.xc, "yc_m": circ.yc, "rms_m": circ.rms,
+            "steady_radius_m": radius, "steady_radius_method": method, "circle_fit": {"xc_m": circ.xc, "yc_m": circ.yc, "rms_m": circ.rms,
                                                            "heading_change_deg": math.degrees(circ.yaw_change)},
-            "radius_from_speed_over_yaw_rate_m": _radius_from_rates(speed[st], yaw_rate[st]),
+            "radius_from_speed_over_yaw_rate_m": r_rates,
             "yaw_rate_deg_s": math.degrees(float(np.mean(yaw_rate[st]))),
             "body_slip_deg": math.degrees(float(np.mean(body_slip[st]))),
             "speed_m_s": float(np.mean(speed[st])),
@@ -475,8 +486,8 @@ def _floats(text, name):
 
 
 def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0), soils=("jfr2007",), slopes_deg=(0.0,),
-                 steer_pattern: str = "front", duration_s: float = 5.0, urdf="urdf/rover4.urdf", dt: float = 0.01,
-                 integrator: str = "implicit", threshold_pct: float = 10.0, settle_s: float = 0.5,
+                 steer_pattern: str = "front", duration_s: float = 5.0, urdf="urdf/rover4.urdf", dt: float = 1e-3,
+                 integrator: str = "semi_implicit", threshold_pct: float = 10.0, settle_s: float = 0.5,
                  progress=None) -> dict:
     """Sweep δ × ω (× soil × slope); returns {"cells": [...], "fits": [...], ...} (see module doc).
 
@@ -512,8 +523,9 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                     cell = {"soil": sp.name, "slope_deg": slope, "steer_deg": d, "wheel_speed_rad_s": w,
                             "kinematic_radius_m": kin.radius}
                     try:
-                        traj = simulate(_scenario(urdf, soil, d, steer_pattern, w, duration_s, dt, integrator, terrain,
-                                                  "equal", geometry, settle_s))
+                        scen = _scenario(urdf, soil, d, steer_pattern, w, duration_s, dt, integrator, terrain,
+                                         "equal", geometry, settle_s)
+                        traj = _simulate_with_retry(simulate, scen, cell)
                         x, y, yaw, speed, yr, beta = _all_wheel_series(traj)
                         st = _steady(traj.t, 0.5)
                         cell["all_wheel"] = _cell_values(x[st], y[st], yaw[st], speed[st], yr[st], beta[st], kin.radius,
@@ -544,9 +556,23 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
             "cells": cells, "fits": fits, "wall_s": time.perf_counter() - wall0}
 
 
+def _simulate_with_retry(simulate, scen, cell):
+    """simulate(scen); on divergence, once more at the rollout's suggested dt (recorded in the cell)."""
+    from .errors import DivergenceError
+
+    try:
+        return simulate(scen)
+    except DivergenceError as exc:
+        dt = getattr(exc, "suggested_dt", None) or scen.dt / 4
+        dt = max(dt, 1e-5)
+        cell["retried_dt_s"] = dt
+        cell["first_error"] = str(exc)
+        return simulate(scen.replace(dt=dt))
+
+
 def _cell_values(x, y, yaw, speed, yaw_rate, beta, kin_radius, mean_abs_slip):
     r = _radius_from_rates(speed, yaw_rate)
-    if abs(float(yaw[-1] - yaw[0])) < STRAIGHT_YAW:
+    if abs(r) > STRAIGHT_RADIUS:
         r = math.inf
     norm = (r / kin_radius) if math.isfinite(kin_radius) and math.isfinite(r) else (1.0 if math.isinf(r) and math.isinf(kin_radius) else math.inf)
     return {"radius_m": r, "radius_over_kinematic": norm, "body_slip_deg": math.degrees(float(np.mean(beta))),
@@ -582,7 +608,9 @@ def _fit_stability(cells, soil_name, slope, model, geometry):
                         "rho0_over_kinematic": float(rho0 / kin) if math.isfinite(kin) else None,
                         "speeds_m_s": np.sqrt(v2).tolist()})
             k = fit["K_eff_s2_per_m2"]
-            trend = "understeer" if k > 1e-3 else "oversteer" if k < -1e-3 else "neutral"
+            # a trend counts only if it moves the radius by more than the tolerance over the speeds swept
+            kv2 = k * float(v2.max())
+            trend = "understeer" if kv2 > CLASSIFY_TOL else "oversteer" if kv2 < -CLASSIFY_TOL else "neutral"
             fit["speed_trend"] = trend
             fit["low_speed_character"] = _classify(fit["rho0_over_kinematic"]) if fit["rho0_over_kinematic"] else "n/a"
         out.append(fit)
@@ -637,7 +665,7 @@ def _heat(ax, fig, Z, result, title, cmap="viridis", vmin=None, vmax=None, fmt="
     for i in range(Z.shape[0]):
         for j in range(Z.shape[1]):
             if np.isfinite(Z[i, j]):
-                ax.text(j, i, fmt.format(Z[i, j]), ha="center", va="center", fontsize=7, color="w",
+                ax.text(j, i, fmt.format(Z[i, j]), ha="center", va="center", fontsize=9, color="w",
                         path_effects=_outline())
     fig.colorbar(im, ax=ax, shrink=0.85)
 
@@ -730,8 +758,9 @@ def register_cli(subparsers) -> None:
     m.add_argument("--duration-s", type=float, default=5.0, help="time per cell [s] (steady window: last half)")
     m.add_argument("--threshold-pct", type=float, default=10.0, help="bicycle radius error flagged above this [%%]")
     m.add_argument("--urdf", default="urdf/rover4.urdf")
-    m.add_argument("--dt", type=float, default=0.01, help="all-wheel time step [s] (default 0.01, implicit)")
-    m.add_argument("--integrator", default="implicit")
+    m.add_argument("--dt", type=float, default=1e-3, help="all-wheel time step [s] (default 1e-3; a diverged cell is "
+                   "retried once at the rollout's suggested dt)")
+    m.add_argument("--integrator", default="semi_implicit")
     m.add_argument("--out", required=True, help="output directory")
     m.set_defaults(func=_run_map)
 
