@@ -1,0 +1,118 @@
+"""Cheap screening of every candidate effect before any refit (discrepancy notes, step 4).
+
+For the current model fitted at x, each candidate's *signature* is the change of the
+weighted residuals when its parameter moves from the null value by a step
+(0.3 x its typical value, a secant: some effects, e.g. the rear contact angle
+acos(1 - lam h / r), have an infinite derivative at the null value). The signature is
+projected onto the orthogonal complement of the fitted parameters' Jacobian (what the
+soil parameters can already absorb is removed):
+
+* identifiability index = ||projected|| / ||raw|| (largest over the effect's columns);
+  below :data:`IDENTIFIABILITY_MIN` the effect is "not identifiable with this data" and
+  is never named; a zero raw signature means the measured channels do not see it;
+* score test: T = r^T P_G r / s^2 with P_G the projector on the projected signature
+  columns, s^2 the reduced chi-square of the current fit; T ~ chi^2_k under the null;
+* look-alike matrix: cosine of the first principal angle between projected signatures.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from ..terramechanics.effects import EFFECTS
+from . import parameters as P
+
+IDENTIFIABILITY_MIN = 0.1
+SIGNATURE_STEP = 0.3
+
+
+@dataclass
+class Screen:
+    effect: str
+    raw_norm: float
+    identifiability: float
+    score: float
+    score_dof: int
+    score_p: float
+    basis: np.ndarray  # orthonormal basis of the projected signature (m, k')
+    channel_share: dict  # fraction of the projected signature's energy per channel
+
+    @property
+    def identifiable(self) -> bool:
+        return self.identifiability >= IDENTIFIABILITY_MIN
+
+
+def screen(pred, spec, fit_result, rows, candidates) -> dict:
+    """Screen each candidate effect against the current fit; returns name -> :class:`Screen`."""
+    ds = pred.ds
+    r0 = pred.residuals(spec, fit_result.x, rows)
+    m = r0.size
+    Q, _ = np.linalg.qr(fit_result.jac) if fit_result.jac.size else (np.zeros((m, 0)), None)
+    s2 = 2.0 * fit_result.cost / max(m - spec.k, 1)
+    # channel index of each residual entry
+    ch_of = np.concatenate([np.full(int(np.isfinite(ds.y[c][rows]).sum()), i) for i, c in enumerate(ds.channels)])
+    out = {}
+    for eff in candidates:
+        spec_e = spec.with_effect(eff, ds.groups)
+        x_e = spec_e.embed(spec, fit_result.x)
+        cols = []
+        for j, p in enumerate(spec_e.params):
+            if p.effect != eff:
+                continue
+            step = SIGNATURE_STEP * (p.typical if p.typical != 0 else 0.1 * (p.upper - p.lower))
+            step = float(np.clip(step, p.lower - p.null, p.upper - p.null))
+            xs = x_e.copy()
+            xs[j] = p.null + step
+            cols.append((pred.residuals(spec_e, xs, rows) - r0) / step)
+        G = np.column_stack(cols)
+        raw = np.linalg.norm(G, axis=0)
+        Gp = G - Q @ (Q.T @ G)
+        proj = np.linalg.norm(Gp, axis=0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            idx = np.where(raw > 1e-12 * max(1.0, np.sqrt(m)), proj / raw, 0.0)
+        ident = float(np.max(idx)) if idx.size else 0.0
+        U, sv, _ = np.linalg.svd(Gp, full_matrices=False)
+        keep = sv > 1e-8 * max(sv.max(initial=0.0), 1e-300)
+        B = U[:, keep]
+        if B.shape[1] and ident >= IDENTIFIABILITY_MIN:
+            proj_r = B.T @ r0
+            T = float(proj_r @ proj_r / s2)
+            p = float(stats.chi2.sf(T, B.shape[1]))
+        else:
+            T, p = 0.0, 1.0
+        energy = np.array([np.sum(Gp[ch_of == i] ** 2) for i in range(len(ds.channels))])
+        tot = energy.sum()
+        share = {c: float(energy[i] / tot) if tot > 0 else 0.0 for i, c in enumerate(ds.channels)}
+        out[eff] = Screen(eff, float(np.max(raw)) if raw.size else 0.0, ident, T, int(B.shape[1]), p, B, share)
+    return out
+
+
+def lookalike_matrix(screens: dict) -> dict:
+    """Cosine of the first principal angle between the projected signatures, per pair."""
+    names = list(screens)
+    out = {}
+    for i, a in enumerate(names):
+        for b in names[i + 1:]:
+            A, B = screens[a].basis, screens[b].basis
+            if A.shape[1] == 0 or B.shape[1] == 0:
+                cos = 0.0
+            else:
+                cos = float(np.linalg.svd(A.T @ B, compute_uv=False).max())
+            out[f"{a}|{b}"] = min(cos, 1.0)
+    return out
+
+
+def declared_lookalikes(a: str, b: str) -> bool:
+    return b in EFFECTS[a].lookalikes or a in EFFECTS[b].lookalikes
+
+
+def own_channels(effect: str, channels) -> list:
+    """The data channels an effect should improve (its registry channels; "Fz" is seen as
+    the sinkage under quasi-static sinkage)."""
+    m = {"Fx": ["Fx_N"], "Fy": ["Fy_N"], "T": ["T_Nm"], "Fz": ["sinkage_m"]}
+    out = []
+    for ch in EFFECTS[effect].channels:
+        out += [c for c in m.get(ch, []) if c in channels]
+    return out

@@ -1,0 +1,306 @@
+"""Single-wheel data prepared for the discrepancy workflow: inputs, channels, per-row soil
+and wheel groups, noise per channel, and the grouped split into held-out conditions and
+cross-validation folds.
+
+Choices made explicit:
+
+* **Channels.** ``Fx_N``, ``Fy_N``, ``T_Nm`` and ``sinkage_m`` are predicted by the model at
+  the quasi-static sinkage for the row's load (the sinkage channel *is* that sinkage).
+  ``Fz_N`` is dropped when it equals ``load_N`` (a free vertical axis: it carries no
+  information once the sinkage balances the load); otherwise it is dropped too, with a
+  note, because the quasi-static model predicts F_z = W by construction.
+* **Slip definition.** ``heading`` (our eq. 3, slip along the wheel heading) or
+  ``total-travel`` (the CMU test bed: s = (r omega - V) / max(V, r omega) with V the
+  *total* travel speed). Total-travel slip is converted to heading slip through the
+  kinematics: r omega from s and V, v_x = V cos beta, then eq. (3) with the standstill
+  regularisation of :func:`rover_dyn.terramechanics.slip_state`.
+* **Noise.** Per-row ``*_std_*`` columns (divided by sqrt(n_trials) when that column
+  exists: the value is a mean over trials) when present, shrunk halfway to the channel's
+  pooled value (a std from 3 trials is itself very noisy); otherwise a difference-based
+  estimate (Gasser–Sargent–Steinberg pseudo-residuals along slip within each series of
+  equal slip angle, load and wheel), robust (1.4826 MAD); the method is reported.
+* **Conditions.** Rows with equal (slip, slip angle, load, soil, wheel) are one test
+  condition (replicates); a condition is never split between train and test.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import DataError, ParameterError, UnknownNameError
+from ..soil import SoilParameters, WheelParameters, soil_preset
+from ..terramechanics import slip_state
+from ..wheel_data import WheelData
+
+#: Channels the workflow can predict, with their unit (for reports).
+CHANNEL_UNITS = {"Fx_N": "N", "Fy_N": "N", "T_Nm": "N m", "sinkage_m": "m"}
+SLIP_DEFINITIONS = ("heading", "total-travel")
+
+
+@dataclass
+class Group:
+    """Rows sharing one soil and one wheel (per-row geometry gives several groups)."""
+
+    soil: SoilParameters
+    wheel: WheelParameters
+    rows: np.ndarray  # indices into the dataset
+
+
+@dataclass
+class Dataset:
+    """Inputs and measured channels, ready for fitting.
+
+    Attributes:
+        slip: (N,) heading slip ratio s in [-1, 1] (eq. 3).
+        beta: (N,) slip angle [rad].
+        load: (N,) vertical load W [N].
+        y: channel -> (N,) measured values (NaN: not measured in that row).
+        sigma_row: channel -> (N,) noise std used to weight each row [channel unit].
+        noise: channel -> pooled noise std [channel unit].
+        noise_method: channel -> how it was obtained (plain words).
+        groups: soil/wheel groups.
+        condition: (N,) integer id of the test condition.
+        series: (N,) integer id of the (slip angle, load, soil/wheel) series along slip.
+        notes: plain-words remarks on the preparation.
+    """
+
+    slip: np.ndarray
+    beta: np.ndarray
+    load: np.ndarray
+    y: dict
+    sigma_row: dict
+    noise: dict
+    noise_method: dict
+    groups: list
+    condition: np.ndarray
+    series: np.ndarray = None
+    notes: list = field(default_factory=list)
+    source: str = ""
+
+    @property
+    def channels(self) -> tuple[str, ...]:
+        return tuple(self.y)
+
+    def __len__(self) -> int:
+        return int(self.slip.shape[0])
+
+
+def _convert_total_travel_slip(s_total, beta, radius=1.0):
+    """Heading slip (eq. 3) from the CMU definition s = (r w - V)/max(V, r w), V total speed."""
+    V = 1.0
+    rw = np.where(s_total >= 0.0, V / np.maximum(1.0 - s_total, 1e-9), V * (1.0 + s_total))
+    v_x = V * np.cos(beta)
+    v_y = V * np.sin(beta)
+    _, s, _, _ = slip_state(radius, v_x, v_y, rw / radius, 1e-9)
+    return np.clip(np.asarray(s, dtype=float), -1.0, 1.0)
+
+
+def _row_soil(raw: WheelData, i, soil_name, soil_override):
+    if soil_override is not None:
+        return soil_override
+    name = soil_name if soil_name else (raw.text.get("soil_simulant") or [None] * len(raw))[i]
+    if name is None:
+        raise DataError(f"{raw.path}: no soil given (--soil) and no 'soil_simulant' column")
+    try:
+        soil = soil_preset(name)
+    except UnknownNameError as exc:
+        raise DataError(f"{raw.path}: column 'soil_simulant', row {i + 1}: {exc}") from None
+    K = raw.numeric.get("soil_shear_modulus_K_m")
+    if K is not None and not soil_name:
+        if not (np.isfinite(K[i]) and K[i] > 0):
+            raise DataError(f"{raw.path}: column 'soil_shear_modulus_K_m', row {i + 1}: {K[i]} must be > 0 [m]")
+        soil = soil.replace(k_x0=float(K[i]), k_y0=float(K[i]), k_x1=0.0, k_y1=0.0)
+    return soil
+
+
+def _row_wheel(raw: WheelData, i, radius, width):
+    def col(name):
+        v = raw.numeric.get(name)
+        return None if v is None else float(v[i])
+    r = radius if radius is not None else col("wheel_radius_m")
+    b = width if width is not None else col("wheel_width_m")
+    if r is None or b is None:
+        missing = "wheel_radius_m" if r is None else "wheel_width_m"
+        raise DataError(f"{raw.path}: no wheel geometry: give --wheel-radius-m/--wheel-width-m or a {missing!r} column")
+    hg = col("grouser_height_m") if radius is None else None
+    count = col("grouser_count") if radius is None else None
+    try:
+        return WheelParameters(radius=r, width=b, grouser_height=hg or 0.0,
+                               grouser_count=int(count or 0), name="data")
+    except ParameterError as exc:
+        raise DataError(f"{raw.path}: row {i + 1}: wheel geometry: {exc}") from None
+
+
+def _gss_noise(x, y, series):
+    """Robust difference-based noise std along x within each series (None if < 6 triples)."""
+    vals = []
+    for g in np.unique(series):
+        idx = np.flatnonzero((series == g) & np.isfinite(y))
+        idx = idx[np.argsort(x[idx], kind="stable")]
+        xs, ys = x[idx], y[idx]
+        for k in range(1, len(idx) - 1):
+            d = xs[k + 1] - xs[k - 1]
+            if d <= 0:
+                continue
+            a = (xs[k + 1] - xs[k]) / d
+            b = 1.0 - a
+            e = a * ys[k - 1] + b * ys[k + 1] - ys[k]
+            vals.append(e / math.sqrt(a * a + b * b + 1.0))
+    if len(vals) < 6:
+        return None, len(vals)
+    vals = np.asarray(vals)
+    return float(1.4826 * np.median(np.abs(vals - np.median(vals)))), len(vals)
+
+
+def prepare(raw: WheelData, *, soil=None, wheel_radius=None, wheel_width=None,
+            slip_definition="heading", channels=None) -> Dataset:
+    """Build a :class:`Dataset` from loaded measurements.
+
+    Args:
+        raw: from :func:`rover_dyn.wheel_data.load_wheel_data`.
+        soil: a preset name, a :class:`SoilParameters`, or None to use the per-row
+            ``soil_simulant`` column (with ``soil_shear_modulus_K_m`` as k_x0 = k_y0).
+        wheel_radius, wheel_width: [m]; None to use the per-row ``wheel_radius_m`` /
+            ``wheel_width_m`` columns (and then ``grouser_height_m``).
+        slip_definition: ``heading`` or ``total-travel`` (see the module docstring).
+        channels: restrict to these channels (default: every predictable one present).
+    """
+    if slip_definition not in SLIP_DEFINITIONS:
+        raise ParameterError("slip_definition", slip_definition, " or ".join(SLIP_DEFINITIONS))
+    n = len(raw)
+    notes = []
+    soil_obj = soil if isinstance(soil, SoilParameters) else None
+    soil_name = soil if isinstance(soil, str) else None
+    if soil_name:
+        soil_preset(soil_name)  # raises UnknownNameError listing the presets
+    beta = np.asarray(raw.slip_angle, dtype=float)
+    slip = np.asarray(raw.slip, dtype=float)
+    if slip_definition == "total-travel":
+        slip = _convert_total_travel_slip(slip, beta)
+        notes.append("slip converted from the total-travel definition to heading slip (eq. 3)")
+    # groups of equal soil and wheel
+    keys, groups = {}, []
+    for i in range(n):
+        s_i = _row_soil(raw, i, soil_name, soil_obj)
+        w_i = _row_wheel(raw, i, wheel_radius, wheel_width)
+        key = (s_i, w_i)
+        if key not in keys:
+            keys[key] = len(groups)
+            groups.append([s_i, w_i, []])
+        groups[keys[key]][2].append(i)
+    groups = [Group(s, w, np.asarray(r, dtype=int)) for s, w, r in groups]
+    group_of = np.empty(n, dtype=int)
+    for gi, g in enumerate(groups):
+        group_of[g.rows] = gi
+    # channels
+    y, sig_in = {}, {}
+    for c, v in raw.channels.items():
+        if c == "Fz_N":
+            same = np.allclose(v, raw.load, rtol=1e-9, atol=1e-9, equal_nan=False)
+            notes.append("Fz_N dropped: " + ("identical to load_N (free vertical axis), no information under quasi-static sinkage"
+                                             if same else "the quasi-static model predicts F_z = W by construction"))
+            continue
+        if channels is not None and c not in channels:
+            continue
+        fin = np.isfinite(v)
+        vals = v[fin]
+        if vals.size >= 1 and np.ptp(vals) == 0.0:
+            rows = np.flatnonzero(fin) + 1
+            raise DataError(f"{raw.path}: column {c!r}, rows {rows[0]}-{rows[-1]}: every value equals {vals[0]!r} "
+                            "(no variation: nothing to fit)")
+        if vals.size < 3:
+            notes.append(f"{c} dropped: fewer than 3 values")
+            continue
+        y[c] = np.asarray(v, dtype=float)
+        if c in raw.std:
+            sig_in[c] = np.asarray(raw.std[c], dtype=float)
+    if channels is not None:
+        for c in channels:
+            if c not in y:
+                raise DataError(f"{raw.path}: channel {c!r} requested but not usable (columns: {', '.join(raw.channels)})")
+    if not y:
+        raise DataError(f"{raw.path}: no usable channel; need one of {', '.join(CHANNEL_UNITS)}")
+    # conditions: equal inputs within a group
+    cond_key = {}
+    condition = np.empty(n, dtype=int)
+    for i in range(n):
+        k = (group_of[i], round(float(slip[i]), 4), round(float(np.degrees(beta[i])), 2), round(float(raw.load[i]), 2))
+        condition[i] = cond_key.setdefault(k, len(cond_key))
+    # series along slip for the difference-based noise
+    series_key = {}
+    series = np.empty(n, dtype=int)
+    for i in range(n):
+        k = (group_of[i], round(float(np.degrees(beta[i])), 2), round(float(raw.load[i]), 1))
+        series[i] = series_key.setdefault(k, len(series_key))
+    n_trials = raw.numeric.get("n_trials")
+    noise, sigma_row, method = {}, {}, {}
+    for c, v in y.items():
+        if c in sig_in and np.isfinite(sig_in[c][np.isfinite(v)]).all():
+            s_row = sig_in[c].copy()
+            txt = f"from the per-row {c.split('_')[0]}_std column"
+            if n_trials is not None and np.all(n_trials >= 1):
+                s_row = s_row / np.sqrt(n_trials)
+                txt += " / sqrt(n_trials) (the value is a mean over trials)"
+            pooled = float(np.sqrt(np.nanmean(s_row[np.isfinite(v)] ** 2)))
+            if not pooled > 0:
+                raise DataError(f"{raw.path}: column {c.split('_')[0]}_std: all zero")
+            sigma_row[c] = np.sqrt(0.5 * s_row**2 + 0.5 * pooled**2)
+            noise[c] = pooled
+            method[c] = txt + ", shrunk halfway to the pooled value"
+        else:
+            est, m = _gss_noise(slip, v, series)
+            if est is None or not est > 0:
+                rng = float(np.nanmax(v) - np.nanmin(v))
+                est = 0.03 * rng
+                method[c] = (f"assumed 3% of the channel's range: only {m} difference triples along slip "
+                             "(no replicates, no std column)")
+            else:
+                method[c] = (f"difference-based estimate (Gasser-Sargent-Steinberg pseudo-residuals along slip, "
+                             f"{m} triples, robust MAD); no replicates or std column")
+            floor = 1e-3 * float(np.nanmax(np.abs(v)))
+            est = max(est, floor)
+            noise[c] = est
+            sigma_row[c] = np.full(n, est)
+    return Dataset(slip, beta, np.asarray(raw.load, dtype=float), y, sigma_row, noise, method, groups,
+                   condition, series, notes, raw.path)
+
+
+def split_conditions(ds: Dataset, holdout_fraction=0.25, n_folds=5, seed=0):
+    """Held-out rows and CV fold ids of the remaining rows, grouped by condition.
+
+    Conditions are ordered by (slip-angle level, load tercile, slip) and taken
+    systematically (every 1/fraction-th, random offset) so the held-out set is
+    stratified by slip angle and load and spread over slip. Folds: the same
+    systematic assignment on the training conditions.
+
+    Returns ``(train_rows, test_rows, fold_of_row)`` with ``fold_of_row[i]`` the fold
+    of training row ``i`` (-1 for held-out rows).
+    """
+    rng = np.random.default_rng(seed)
+    conds = np.unique(ds.condition)
+    first = np.array([np.flatnonzero(ds.condition == c)[0] for c in conds])
+    beta_deg = np.round(np.degrees(np.abs(ds.beta[first])), 1)
+    load = ds.load[first]
+    if np.unique(np.round(load, 1)).size <= 4:
+        load_bin = np.round(load, 1)
+    else:
+        load_bin = np.digitize(load, np.quantile(load, [1 / 3, 2 / 3]))
+    order = np.lexsort((ds.slip[first], load_bin, beta_deg))
+    n_c = conds.size
+    test_mask = np.zeros(n_c, dtype=bool)
+    if holdout_fraction > 0:
+        step = max(2, int(round(1.0 / holdout_fraction)))
+        off = int(rng.integers(step))
+        test_mask[order[off::step]] = True
+    train_order = [k for k in order if not test_mask[k]]
+    n_folds = int(max(2, min(n_folds, len(train_order))))
+    fold_c = np.full(n_c, -1)
+    off = int(rng.integers(n_folds))
+    for j, k in enumerate(train_order):
+        fold_c[k] = (j + off) % n_folds
+    cond_index = {c: k for k, c in enumerate(conds)}
+    fold_row = np.array([fold_c[cond_index[c]] for c in ds.condition])
+    test_row = np.array([test_mask[cond_index[c]] for c in ds.condition])
+    return np.flatnonzero(~test_row), np.flatnonzero(test_row), fold_row

@@ -1,0 +1,151 @@
+"""The single-wheel discrepancy workflow end to end: data -> calibration -> residual
+diagnostics -> candidates -> selection -> held-out report (see :mod:`rover_dyn.discrepancy`)."""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+from ..terramechanics.effects import parse_effects
+from ..wheel_data import load_wheel_data
+from .data import Dataset, prepare
+from .diagnostics import describe
+from .select import Config, Selector, describe_fit, heldout_rmse
+
+#: A model still disagrees beyond the noise when its out-of-fold error exceeds this
+#: multiple of the noise in some channel.
+STRUCTURE_FACTOR = 1.5
+
+
+def _residuals(sel, ev, rows):
+    pred, _ = sel.pred.predict(ev.spec, ev.fit.x, rows)
+    return {c: sel.ds.y[c][rows] - pred[c] for c in sel.ds.channels}, pred
+
+
+def diagnose(ds: Dataset, config: Config) -> tuple[dict, dict]:
+    """Run the workflow. Returns ``(result, internals)``: ``result`` is the JSON-ready
+    report; ``internals`` holds the fitted models and residuals for the plots."""
+    t0 = time.perf_counter()
+    sel = Selector(ds, config)
+    run = sel.run()
+    base, final = run["baseline"], run["final"]
+    test = sel.test
+    if test.size:
+        before, before_n = heldout_rmse(sel, base)
+        after, after_n = heldout_rmse(sel, final)
+        heldout_note = f"{test.size} held-out rows ({np.unique(ds.condition[test]).size} conditions), touched once"
+    else:
+        before = {c: base.channel_error[c] * ds.noise[c] for c in ds.channels}
+        after = {c: final.channel_error[c] * ds.noise[c] for c in ds.channels}
+        before_n, after_n = dict(base.channel_error), dict(final.channel_error)
+        heldout_note = "no held-out rows (too few conditions): out-of-fold errors reported instead"
+    explained = {}
+    for c in ds.channels:
+        b, a, s = before[c], after[c], ds.noise[c]
+        if b is None or a is None or b**2 <= s**2:
+            explained[c] = None
+        else:
+            explained[c] = float((b**2 - a**2) / (b**2 - s**2))
+    # plain-words diagnostics on the training rows (calibrated baseline, out-of-fold)
+    res_b, pred_b = _residuals(sel, base, sel.train)
+    res_f, pred_f = _residuals(sel, final, sel.train)
+    words_before = describe(ds, sel.train, res_b, pred_b.get("sinkage_m"))
+    words_after = describe(ds, sel.train, res_f, pred_f.get("sinkage_m"))
+    named = list(final.spec.named)
+    flags = {}
+    not_ident = sorted(e for e, ent in run["leaderboard"].items() if ent["outcome"] == "not_identifiable")
+    if not_ident:
+        flags["not_identifiable"] = not_ident
+    remains = {c: v for c, v in final.channel_error.items() if np.isfinite(v) and v > STRUCTURE_FACTOR}
+    if remains:
+        flags["residual_structure_remains"] = {c: round(v, 2) for c, v in remains.items()}
+    proxy = []
+    for e in named:
+        ent = run["leaderboard"].get(e, {})
+        for st in run["steps"]:
+            for cand in st["candidates"]:
+                if cand["name"] == e and cand.get("outcome") == "named" and remains:
+                    own = [c for c in remains if cand["signature_channels"].get(c, 0) > 0.2]
+                    if own:
+                        proxy.append(e)
+    if proxy:
+        flags["proxy_suspected"] = sorted(set(proxy))
+    ties = [st["tie"] for st in run["steps"] if st.get("tie")]
+    if not named and remains:
+        flags["discrepancy_not_explained_by_library"] = True
+    gap = {"exists": bool(any(v > STRUCTURE_FACTOR for v in base.channel_error.values() if np.isfinite(v))),
+           "baseline_out_of_fold_over_noise": {c: round(v, 3) for c, v in base.channel_error.items()}}
+    if not gap["exists"] and not named:
+        conclusion = "no discrepancy beyond noise: the calibrated baseline explains the data"
+    elif named:
+        conclusion = "named " + ", ".join(named) + (" (with ties: " + "; ".join(
+            f"{t['named']} ~ {t['tied_with']}" for t in ties) + ")" if ties else "")
+        if remains:
+            conclusion += "; structure remains beyond the noise in " + ", ".join(remains)
+    else:
+        conclusion = ("a discrepancy remains but no library effect passes every gate: "
+                      "the missing physics is probably not in the library")
+    candidates = []
+    for e, ent in run["leaderboard"].items():
+        candidates.append({"name": e, "score": ent["score"], "score_p": ent["score_p"],
+                           "identifiability": ent["identifiability"], "outcome": ent["outcome"], "why": ent["why"],
+                           "out_of_fold_error": ent.get("out_of_fold_error"), "delta_ic": ent.get("delta_ic"),
+                           "step": ent["step"], "gates": ent.get("gates", {})})
+    order = {"named": 0, "tied": 1, "lost": 2, "failed_gates": 3, "not_refitted": 4, "screened_out": 5, "not_identifiable": 6}
+    candidates.sort(key=lambda d: (order.get(d["outcome"], 9), -d["score"]))
+    result = {
+        "data": ds.source, "n_rows": len(ds), "n_train_rows": int(sel.train.size), "n_heldout_rows": int(test.size),
+        "channels": list(ds.channels),
+        "baseline_effects": sorted(config.baseline_effects),
+        "added_effects": named,
+        "removed_by_backward_check": run["removed"],
+        "conclusion": conclusion,
+        "heldout_rmse_before": before, "heldout_rmse_after": after,
+        "heldout_rmse_over_noise_before": before_n, "heldout_rmse_over_noise_after": after_n,
+        "explained_fraction": explained, "heldout_note": heldout_note,
+        "noise_estimate": dict(ds.noise), "noise_method": dict(ds.noise_method),
+        "out_of_fold_error_before": base.error, "out_of_fold_error_after": final.error,
+        "gap": gap,
+        "residual_diagnostics_before": {c: v["text"] for c, v in words_before.items()},
+        "residual_diagnostics_after": {c: v["text"] for c, v in words_after.items()},
+        "candidates": candidates, "ties": ties, "flags": flags,
+        "baseline_fit": describe_fit(sel, base), "final_fit": describe_fit(sel, final),
+        "steps": run["steps"], "data_notes": list(ds.notes),
+        "settings": {k: (sorted(v) if isinstance(v, frozenset) else v) for k, v in vars(config).items()},
+        "seconds": round(time.perf_counter() - t0, 2),
+    }
+    internals = {"selector": sel, "baseline": base, "final": final}
+    return _jsonable(result), internals
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, (np.floating, float)):
+        v = float(o)
+        return v if np.isfinite(v) else None
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, np.bool_):
+        return bool(o)
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    return o
+
+
+def diagnose_csv(path, *, soil=None, wheel_radius=None, wheel_width=None, baseline_effects="",
+                 slip_definition="heading", where=None, channels=None, **config) -> tuple[dict, dict]:
+    """Load, validate, prepare and diagnose a single-wheel CSV (see :func:`diagnose`).
+
+    ``where``: dict column -> value selecting rows (e.g. ``{"wheel_type": "lugged"}``).
+    """
+    pred = None
+    if where:
+        pred = lambda r: all(str(r.get(k, "")) == str(v) for k, v in where.items())  # noqa: E731
+    raw = load_wheel_data(path, rows=pred)
+    ds = prepare(raw, soil=soil, wheel_radius=wheel_radius, wheel_width=wheel_width,
+                 slip_definition=slip_definition, channels=channels)
+    cfg = Config(baseline_effects=parse_effects(baseline_effects or []), **config)
+    return diagnose(ds, cfg)
