@@ -667,8 +667,8 @@ def simulate_linear(bm: BicycleModel, delta_f: float, delta_r: float = 0.0, whee
 
 def _sample_times(duration, sample_dt):
     n = int(math.floor(duration / sample_dt + 1e-9))
-    t = np.arange(n + 1) * sample_dt
-    if t[-1] < duration - 1e-12:
+    t = np.minimum(np.arange(n + 1) * sample_dt, duration)   # no rounding past the end
+    if t[-1] < duration - 1e-9 * sample_dt:
         t = np.append(t, duration)
     return t
 

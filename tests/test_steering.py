@@ -1,0 +1,207 @@
+"""The seed's steering experiment and the steering map: all-wheel model vs bicycle model.
+
+Rollouts are short (4 s at 1 ms, ~0.6 s each) except the seed's 13 s command (~6 s)."""
+import json
+import math
+
+import numpy as np
+import pytest
+
+from rover_dyn import bicycle as bic
+from rover_dyn import steering
+from rover_dyn.cli import main
+from rover_dyn.errors import ParameterError, UnknownNameError
+from rover_dyn.soil import SoilParameters
+
+# A stiff, strong soil (not a preset): 1.2 mm quasi-static sinkage under the 86 N wheel
+# load (jfr2007: 18 mm), short shear-deformation moduli, so slips stay small.
+STIFF = SoilParameters(c=5000.0, phi=math.radians(40.0), k_c=0.0, k_phi=5e7, n=1.0, rho=1800.0,
+                       k_x0=0.005, k_y0=0.005, name="stiff-test", source="tests: a stiff soil")
+
+
+@pytest.fixture(scope="module")
+def geom():
+    return bic.geometry_from_vehicle("urdf/rover4.urdf")
+
+
+# ------------------------------------------------------------------ path analysis
+
+@pytest.mark.parametrize("sign", [1.0, -1.0])
+def test_fit_circle_recovers_an_arc(sign):
+    th = np.linspace(0.0, 0.3, 50)
+    R, xc, yc = 2.5, 0.4, -1.0
+    x, y = xc + R * np.sin(th), yc + sign * R * (1 - np.cos(th))   # starts heading +x
+    yaw = sign * th
+    c = steering.fit_circle(x, y, yaw)
+    assert c.radius == pytest.approx(sign * R, rel=1e-9)
+    assert c.rms < 1e-9
+    rng = np.random.default_rng(0)
+    noisy = steering.fit_circle(x + 1e-4 * rng.standard_normal(50), y + 1e-4 * rng.standard_normal(50), yaw)
+    assert noisy.radius == pytest.approx(sign * R, rel=0.02)   # 0.1 mm noise on a 0.75 m arc
+
+
+def test_fit_circle_straight_is_infinite():
+    x = np.linspace(0, 1, 20)
+    assert steering.fit_circle(x, 0.2 * x, np.zeros(20)).radius == math.inf
+
+
+def test_path_distance():
+    assert steering.path_distance(0.5, 0.3, [0.0, 1.0], [0.0, 0.0]) == pytest.approx(0.3)
+    assert steering.path_distance(2.0, 0.0, [0.0, 1.0], [0.0, 0.0]) == pytest.approx(1.0)
+
+
+# ------------------------------------------------------------------ bad commands
+
+def test_bad_commands_are_clear_errors(geom):
+    with pytest.raises(ParameterError, match=r"steer_deg.*90"):
+        steering.check_commands(geom, 95.0, 0.4, "front")
+    for w in (0.0, -0.4):
+        with pytest.raises(ParameterError, match=r"wheel_speed_rad_s.*0 < omega"):
+            steering.check_commands(geom, 10.0, w, "front")
+    with pytest.raises(ParameterError, match=r"drive joint limit"):
+        steering.check_commands(geom, 10.0, 3.0, "front")
+    with pytest.raises(ParameterError, match="steer_pattern"):
+        steering.check_commands(geom, 10.0, 0.4, "diagonal")
+    with pytest.raises(UnknownNameError, match="jfr2007"):
+        steering.steer_experiment(soil="moon-dust", duration_s=1.0)
+    # the map validates every cell before the first rollout: this returns at once
+    with pytest.raises(ParameterError, match="wheel_speed_rad_s"):
+        steering.steering_map(steer_deg=(10.0,), wheel_speeds=(0.4, 0.0))
+    with pytest.raises(ParameterError, match="steer_deg"):
+        steering.steering_map(steer_deg=(10.0, 120.0), wheel_speeds=(0.4,))
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["steer", "--steer-deg", "95"], ["steer_deg", "95", "90"]),
+    (["steer", "--soil", "mud"], ["unknown soil preset 'mud'", "jfr2007"]),
+    (["steering-map", "--wheel-speeds-rad-s", "0,0.4"], ["wheel_speed_rad_s", "0 < omega"]),
+    (["steering-map", "--wheel-speeds-rad-s", "-1"], ["wheel_speed_rad_s"]),
+])
+def test_cli_bad_commands(argv, words, tmp_path, capsys):
+    assert main(argv + ["--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    for w in words:
+        assert w in err
+
+
+# ------------------------------------------------------------------ limits and symmetry
+
+@pytest.mark.parametrize("pattern", ["front", "opposite"])
+def test_low_speed_stiff_soil_both_models_reach_the_kinematic_radius(pattern, geom):
+    """Low speed (0.036 m/s), stiff soil, kinematic wheel commands (Ackermann angles and
+    rolling rates): the all-wheel radius is within 0.5 % of the exact kinematic radius
+    (measured 0.01 %; the allowance covers the steady window starting 2 s after a
+    spin-up, and the centripetal slip angle m v^2/(R 4 C) ~ 1e-5 rad). L/delta is the
+    small-angle form of that radius (0.6 % / 1.0 % larger at 10 deg, front / opposite)."""
+    res = steering.steer_experiment(soil=STIFF, steer_deg=10.0, wheel_speed_rad_s=0.4, duration_s=4.0,
+                                    steer_pattern=pattern, commands="kinematic", single_track=False)
+    s = res.summary
+    kin = s["kinematic"]["radius_m"]
+    assert s["models"]["all_wheel"]["radius_from_speed_over_yaw_rate_m"] == pytest.approx(kin, rel=5e-3)
+    assert s["models"]["all_wheel"]["steady_radius_m"] == pytest.approx(kin, rel=1e-2)   # circle fit, 1.2 deg arc
+    assert s["models"]["bicycle"]["radius_from_speed_over_yaw_rate_m"] == pytest.approx(kin, rel=1e-3)
+    # L / (delta_f - delta_r) is the small-angle form: off by delta/tan(delta) - 1 = -1.0 % at 10 deg
+    # (and by the CoM offset sqrt(1 + (L_r tan(delta) / L)^2) - 1 = +0.4 % for front steering)
+    small = s["kinematic"]["small_angle_radius_L_over_delta_m"]
+    assert abs(kin / small - 1) < 0.015
+    assert s["comparison"]["mean_abs_wheel_slip_all_wheel"] < 0.01
+
+
+def test_low_speed_stiff_soil_crab_goes_straight_at_delta(geom):
+    res = steering.steer_experiment(soil=STIFF, steer_deg=10.0, wheel_speed_rad_s=0.4, duration_s=4.0,
+                                    steer_pattern="all", commands="kinematic", single_track=False)
+    pose = res.all_wheel.base_pose_planar()
+    assert abs(math.degrees(pose[-1, 2])) < 0.05           # no yaw
+    course = math.degrees(math.atan2(pose[-1, 1] - pose[-200, 1], pose[-1, 0] - pose[-200, 0]))
+    assert course == pytest.approx(10.0, abs=0.1)          # slides at the body slip angle delta
+    assert res.summary["models"]["all_wheel"]["steady_radius_m"] == math.inf
+    assert res.summary["models"]["bicycle"]["steady_radius_m"] == math.inf
+
+
+def test_plus_minus_delta_mirror():
+    """rover4 is left-right symmetric: -delta must mirror +delta (y -> -y, yaw -> -yaw).
+    Tolerance 1e-6 m / 1e-6 rad: floating-point order in the per-wheel loops (measured 1e-7)."""
+    from rover_dyn.rollout import Scenario, simulate
+
+    a = simulate(Scenario(steer_deg=20.0, duration_s=4.0)).base_pose_planar()
+    b = simulate(Scenario(steer_deg=-20.0, duration_s=4.0)).base_pose_planar()
+    assert a[-1, 2] > 0.05
+    np.testing.assert_allclose(b[:, 0], a[:, 0], atol=1e-6)
+    np.testing.assert_allclose(b[:, 1], -a[:, 1], atol=1e-6)
+    np.testing.assert_allclose(b[:, 2], -a[:, 2], atol=1e-6)
+
+
+# ------------------------------------------------------------------ the seed's experiment
+
+def test_seed_experiment_cli_writes_everything_and_the_models_differ(tmp_path, capsys):
+    """The issue's command. On loose soil (jfr2007) the all-wheel model turns wider than the
+    bicycle model: measured 2.07 m vs 1.68 m, end points 3.5 cm apart after 13 s (8 % of
+    the path). Asserted: the bicycle radius is more than 10 % too small and the end points
+    more than 2 cm apart; the summary states both."""
+    out = tmp_path / "steer"
+    rc = main(["steer", "--soil", "jfr2007", "--steer-deg", "20", "--wheel-speed-rad-s", "0.4",
+               "--duration-s", "13", "--out", str(out)])
+    assert rc == 0
+    for name in ("trajectory_all_wheel.csv", "trajectory_bicycle.csv", "summary.json",
+                 "path_comparison.png", "wheels_over_time.png"):
+        assert (out / name).stat().st_size > 0, name
+    s = json.loads((out / "summary.json").read_text())
+    for model in ("all_wheel", "bicycle"):
+        fin = s["models"][model]["final"]
+        assert fin["t_s"] == pytest.approx(13.0, abs=1e-6)
+        assert set(fin) >= {"x_m", "y_m", "heading_deg"}
+        assert s["models"][model]["steady_radius_m"] > 0
+    c = s["comparison"]
+    assert c["end_point_distance_m"] > 0.02
+    assert c["radius_error_of_bicycle_pct"] < -10.0
+    assert s["models"]["all_wheel"]["steady_radius_m"] > 1.1 * s["kinematic"]["radius_m"]
+    assert s["models"]["bicycle"]["steady_radius_m"] == pytest.approx(s["kinematic"]["radius_m"], rel=1e-3)
+    assert "apart" in s["explanation"]
+    # the inner wheels are braked and the outer wheels driven in the all-wheel model
+    w = s["wheels_all_wheel"]
+    assert w["front_left_wheel"]["slip_mean"] > 0 > w["front_right_wheel"]["slip_mean"]
+    header = (out / "trajectory_bicycle.csv").read_text().splitlines()[0]
+    assert header.startswith("t_s,x_m,y_m,yaw_rad")
+    assert "steer: all-wheel radius" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("pattern, angles", [("front", (5.0, 15.0, 30.0)), ("opposite", (5.0, 15.0))])
+def test_difference_grows_with_slip(pattern, angles, tmp_path):
+    """Loose soil, seed speed: the larger the wheels' slip (here driven by the steering
+    angle: inner and outer wheels at one spin rate), the more the bicycle radius is off."""
+    res = steering.steering_map(steer_deg=angles, wheel_speeds=(0.4,), steer_pattern=pattern, duration_s=4.0)
+    cells = sorted(res["cells"], key=lambda c: c["all_wheel"]["mean_abs_slip"])
+    slips = [c["all_wheel"]["mean_abs_slip"] for c in cells]
+    errs = [abs(c["bicycle_radius_error_pct"]) for c in cells]
+    assert all(np.diff(slips) > 0.005)
+    assert all(np.diff(errs) > 0.5), errs      # strictly growing, by > 0.5 percentage points per step
+    assert errs[0] > 5.0
+    assert all(c["character"] == "understeer" for c in cells)
+
+
+def test_steering_map_cli_small_grid(tmp_path, capsys):
+    out = tmp_path / "map"
+    rc = main(["steering-map", "--steer-deg", "10,20", "--wheel-speeds-rad-s", "0.4,2", "--duration-s", "3",
+               "--threshold-pct", "10", "--out", str(out)])
+    assert rc == 0
+    r = json.loads((out / "steering_map.json").read_text())
+    assert len(r["cells"]) == 4
+    for c in r["cells"]:
+        for model in ("all_wheel", "bicycle"):
+            for q in steering.MAP_QUANTITIES:
+                assert isinstance(c[model][q], float), (model, q)
+        assert c["bicycle_wrong"] is True      # > 10 % on jfr2007 everywhere (measured 14-19 %)
+    fits = [f for f in r["fits"] if "K_eff_s2_per_m2" in f]
+    assert len(fits) == 2 and all(f["bicycle_K_s_s2_per_m2"] == 0.0 for f in fits)
+    assert all(f["low_speed_character"] == "understeer" for f in fits)
+    for name in ("steering_map.csv", "maps_jfr2007_slope0.png", "difference_jfr2007_slope0.png"):
+        assert (out / name).stat().st_size > 0
+    assert "steering-map: 4 cells" in capsys.readouterr().out
+
+
+@pytest.mark.slow
+def test_default_steering_map_runs(tmp_path):
+    """The default map (4 angles x 3 speeds, ~10 s of CPU here) completes without a failed cell."""
+    res = steering.steering_map()
+    assert len(res["cells"]) == 12
+    assert all("error" not in c["all_wheel"] for c in res["cells"])
