@@ -163,21 +163,26 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
     """∂Q/∂q and ∂Q/∂v (nv, nv) of the soil generalized forces Q = Σ_k J_kᵀ w_k.
 
     w_k (contact frame, about the centre) depends on u_k = (v_x, v_y, ω, h); ∂w/∂u by
-    forward differences of the contact law in one batch of 4W wheels; the damper
-    −c_z v_n analytically. u_k = G_k v with G_k from the wheel-centre Jacobian
+    forward differences of the contact law (one batch of 7W wheels); the damper −c_z v_n
+    analytically. For v_x, v_y and ω the column used is the *chord* to zero velocity,
+    (w(u) − w(u with u_i = 0)) / u_i, wherever its self-damping (−∂F_x/∂v_x, −∂F_y/∂v_y,
+    −∂M_y/∂ω) exceeds the tangent's: the slip forces saturate like Coulomb friction near
+    standstill (|s| = 1 once |r ω| or |v_x| exceeds the tiny regularisation scale), where the
+    tangent is ~0 and a linearly implicit step chatters across zero; the chord makes the
+    step land near rest instead (any Jacobian keeps a W-method consistent). u_k = G_k v with G_k from the wheel-centre Jacobian
     J_lin,p = J_lin − [p]× J_ang (world Jacobian ``J`` about the origin) and the contact
     axes; ∂h/∂q = −n·J_lin,p (tangent space)."""
     nw = VX.shape[0]
     nv = J.shape[1]
-    m = 4 * nw
+    m = 7 * nw
     X0 = np.empty(m); X1 = np.empty(m); X2 = np.empty(m); X3 = np.empty(m)
-    steps = np.empty((4, nw))
+    steps = np.empty((7, nw))
     for k in range(nw):
         base = (VX[k], VY[k], OM[k], H[k])
         floor = (1e-3, 1e-3, 1e-2, 1e-3)
         for i in range(4):
             steps[i, k] = max(abs(base[i]), floor[i]) * 1e-5
-        for i in range(4):
+        for i in range(7):
             idx = i * nw + k
             X0[idx] = VX[k]; X1[idx] = VY[k]; X2[idx] = OM[k]; X3[idx] = H[k]
         X0[0 * nw + k] += steps[0, k]
@@ -185,6 +190,12 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
         X2[2 * nw + k] += steps[2, k]
         X3[3 * nw + k] = min(H[k] + steps[3, k], radius[k] * (1.0 - 1e-9))
         steps[3, k] = X3[3 * nw + k] - H[k]
+        X0[4 * nw + k] = 0.0  # chords to zero velocity
+        steps[4, k] = -VX[k]
+        X1[5 * nw + k] = 0.0
+        steps[5, k] = -VY[k]
+        X2[6 * nw + k] = 0.0
+        steps[6, k] = -OM[k]
     Fp = np.empty((m, 3)); Mp = np.empty((m, 3)); Sp = np.empty(m); Bp = np.empty(m)
     _wrench_batch(p, X0, X1, X2, X3, u, wq, v_eps, Fp, Mp, Sp, Bp)
     F0 = np.empty((nw, 3)); M0 = np.empty((nw, 3)); S0 = np.empty(nw); B0 = np.empty(nw)
@@ -222,6 +233,21 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
             for e in range(3):
                 dw[e, i] = (Fp[idx, e] - F0[k, e]) / steps[i, k] if steps[i, k] > 0 else 0.0
                 dw[3 + e, i] = (Mp[idx, e] - M0[k, e]) / steps[i, k] if steps[i, k] > 0 else 0.0
+        for i in range(3):  # chord columns where they damp more (see the docstring)
+            st = steps[4 + i, k]
+            if abs(st) < 1e-9:
+                continue
+            idx = (4 + i) * nw + k
+            if i == 2:
+                w_self = (Mp[idx, 1] - M0[k, 1]) / st   # M_y against omega
+                t_self = dw[4, 2]
+            else:
+                w_self = (Fp[idx, i] - F0[k, i]) / st   # F_x against v_x, F_y against v_y
+                t_self = dw[i, i]
+            if -w_self > -t_self:
+                for e in range(3):
+                    dw[e, i] = (Fp[idx, e] - F0[k, e]) / st
+                    dw[3 + e, i] = (Mp[idx, e] - M0[k, e]) / st
         # column 3 of the velocity map is v_n (the damper), not h
         dh = np.empty(6)
         for e in range(6):
@@ -402,7 +428,7 @@ class RoverSystem:
         fast). A lagged Jacobian keeps the step consistent (first order) and stable as long
         as it changes slowly (a W-method)."""
         low_speed = self.contact is not None and _low_speed(self.VX, self.OM, self.radius, self.sinkage, 20.0 * self.v_eps)
-        if self._S is None or self._S_dt != dt or self._S_age >= (max(1, refresh_every // 5) if low_speed else refresh_every):
+        if self._S is None or self._S_dt != dt or self._S_age >= (1 if low_speed else refresh_every):
             self._S = _implicit_operator(self.stiff_velocity_jacobian(q), dt)
             self._S_dt = dt
             self._S_age = 0
