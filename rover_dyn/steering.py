@@ -378,7 +378,18 @@ def plot_paths(res: SteerResult, path) -> None:
     traj, bt, nt = res.all_wheel, res.bicycle, res.single_track
     s = res.summary
     pose = traj.base_pose_planar()
-    fig, ax = plt.subplots(figsize=(7, 6))
+    fig, (ax, ax_d) = plt.subplots(1, 2, figsize=(12, 5.6), gridspec_kw={"width_ratios": [1.45, 1]})
+    # right panel: distance between the CoM of the all-wheel model and each single track at equal times
+    for other, style, label in ((bt, "C3--", "bicycle model"), (nt, "C2:", "single track, contact law")):
+        if other is None:
+            continue
+        ox, oy = np.interp(traj.t, other.t, other.x), np.interp(traj.t, other.t, other.y)
+        ax_d.plot(traj.t, 100 * np.hypot(pose[:, 0] - ox, pose[:, 1] - oy), style, lw=2, label=label)
+    ax_d.set_xlabel("t [s]")
+    ax_d.set_ylabel("distance to the all-wheel CoM [cm]")
+    ax_d.set_title("where the paths part", fontsize=9)
+    ax_d.grid(alpha=0.3)
+    ax_d.legend(fontsize=8)
     for i, w in enumerate(traj.wheel_names):
         ax.plot(traj.wheel_center[:, i, 0], traj.wheel_center[:, i, 1], color="0.75", lw=0.7,
                 label="all-wheel: wheel tracks" if i == 0 else None)
@@ -488,9 +499,12 @@ def _floats(text, name):
 def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0), soils=("jfr2007",), slopes_deg=(0.0,),
                  steer_pattern: str = "front", duration_s: float = 5.0, urdf="urdf/rover4.urdf", dt: float = 1e-3,
                  integrator: str = "semi_implicit", threshold_pct: float = 10.0, settle_s: float = 0.5,
-                 progress=None) -> dict:
+                 commands: str = "equal", progress=None) -> dict:
     """Sweep δ × ω (× soil × slope); returns {"cells": [...], "fits": [...], ...} (see module doc).
 
+    ``commands``: "equal" (every wheel at ω, the seed's experiment) or "kinematic" (Ackermann
+    angles and rolling rates; with them the all-wheel model should agree with the bicycle
+    model, which isolates the wheel-speed conflict as the cause of the difference).
     Every cell is validated before any rollout: steering past the joint limits, ω <= 0 (a
     steady-state map needs forward motion) or past the drive limit, unknown soils raise.
     Slopes: the rover starts heading uphill on ``slope:<deg>``; the bicycle model is the
@@ -508,6 +522,8 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
     for sl in slopes_deg:
         if not (math.isfinite(sl) and abs(sl) < 45):
             raise ParameterError("slope_deg", sl, "|slope| < 45 deg", "steering-map")
+    if commands not in COMMAND_MODES:
+        raise ParameterError("commands", commands, " | ".join(COMMAND_MODES), "steering-map")
     if not (math.isfinite(threshold_pct) and threshold_pct > 0):
         raise ParameterError("threshold_pct", threshold_pct, "> 0 [%]", "steering-map")
     cells, fits = [], []
@@ -524,7 +540,7 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                             "kinematic_radius_m": kin.radius}
                     try:
                         scen = _scenario(urdf, soil, d, steer_pattern, w, duration_s, dt, integrator, terrain,
-                                         "equal", geometry, settle_s)
+                                         commands, geometry, settle_s)
                         traj = _simulate_with_retry(simulate, scen, cell)
                         x, y, yaw, speed, yr, beta = _all_wheel_series(traj)
                         st = _steady(traj.t, 0.5)
@@ -550,7 +566,7 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                     if progress:
                         progress(cell)
             fits.extend(_fit_stability(cells, sp.name, slope, model, geometry))
-    return {"steer_pattern": steer_pattern, "steer_deg": list(steer_deg), "wheel_speeds_rad_s": list(wheel_speeds),
+    return {"steer_pattern": steer_pattern, "commands": commands, "steer_deg": list(steer_deg), "wheel_speeds_rad_s": list(wheel_speeds),
             "soils": [s.name for s in soil_params], "slopes_deg": list(slopes_deg), "duration_s": duration_s,
             "dt_s": dt, "integrator": integrator, "threshold_pct": threshold_pct, "urdf": str(urdf),
             "cells": cells, "fits": fits, "wall_s": time.perf_counter() - wall0}
@@ -687,7 +703,8 @@ def plot_maps(result, soil, slope, path) -> None:
         vmin, vmax = (float(both.min()), float(both.max())) if both.size else (None, None)
         _heat(axs[0, j], fig, Za, result, f"all-wheel: {_LABELS[q]}", vmin=vmin, vmax=vmax)
         _heat(axs[1, j], fig, Zb, result, f"bicycle: {_LABELS[q]}", vmin=vmin, vmax=vmax)
-    fig.suptitle(f"steering characteristics, {soil}, slope {slope:g}°, pattern {result['steer_pattern']} "
+    fig.suptitle(f"steering characteristics, {soil}, slope {slope:g}°, pattern {result['steer_pattern']}, "
+                 f"{result.get('commands', 'equal')} wheel commands "
                  f"(steady state over the last half of {result['duration_s']:g} s)", fontsize=11)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -756,6 +773,8 @@ def register_cli(subparsers) -> None:
     m.add_argument("--slopes-deg", default="0", help="comma-separated slopes [deg] (uphill start)")
     m.add_argument("--steer-pattern", default="front", choices=bic.STEER_PATTERNS)
     m.add_argument("--duration-s", type=float, default=5.0, help="time per cell [s] (steady window: last half)")
+    m.add_argument("--commands", default="equal", choices=COMMAND_MODES,
+                   help="equal: every wheel at ω (seed); kinematic: Ackermann angles and rolling rates")
     m.add_argument("--threshold-pct", type=float, default=10.0, help="bicycle radius error flagged above this [%%]")
     m.add_argument("--urdf", default="urdf/rover4.urdf")
     m.add_argument("--dt", type=float, default=1e-3, help="all-wheel time step [s] (default 1e-3; a diverged cell is "
@@ -784,7 +803,7 @@ def _run_map(args) -> int:
                        wheel_speeds=_floats(args.wheel_speeds_rad_s, "wheel_speeds_rad_s"), soils=soils,
                        slopes_deg=_floats(args.slopes_deg, "slopes_deg"), steer_pattern=args.steer_pattern,
                        duration_s=args.duration_s, urdf=args.urdf, dt=args.dt, integrator=args.integrator,
-                       threshold_pct=args.threshold_pct,
+                       threshold_pct=args.threshold_pct, commands=args.commands,
                        progress=lambda c: print(f"  {c['soil']} slope {c['slope_deg']:g} δ {c['steer_deg']:g}° ω "
                                                 f"{c['wheel_speed_rad_s']:g}: ρ/ρ_kin all-wheel "
                                                 f"{c['all_wheel'].get('radius_over_kinematic', float('nan')):.3f}, bicycle "

@@ -205,3 +205,15 @@ def test_default_steering_map_runs(tmp_path):
     res = steering.steering_map()
     assert len(res["cells"]) == 12
     assert all("error" not in c["all_wheel"] for c in res["cells"])
+
+
+def test_loose_soil_kinematic_commands_remove_the_difference():
+    """Why the models part: with Ackermann angles and each wheel at its rolling rate the
+    wheels no longer fight, and on the same loose soil the all-wheel radius agrees with the
+    bicycle model (measured to 0.02 %; allowed 1 %, against 19 % apart with equal wheel speeds)."""
+    res = steering.steer_experiment(soil="jfr2007", steer_deg=20.0, wheel_speed_rad_s=0.4, duration_s=4.0,
+                                    commands="kinematic", single_track=False)
+    m = res.summary["models"]
+    assert m["all_wheel"]["radius_from_speed_over_yaw_rate_m"] == pytest.approx(
+        m["bicycle"]["radius_from_speed_over_yaw_rate_m"], rel=0.01)
+    assert res.summary["comparison"]["mean_abs_wheel_slip_all_wheel"] < 0.01
