@@ -25,14 +25,19 @@ Two ways to look:
   plays the replay in the browser or streams states from Python (``show``, ``stream``).
 
 Replays keep one keyframe per 1/fps of trajectory time (60 fps by default), whatever the
-rollout's time step, so a 13 s rollout becomes 781 keyframes.
+rollout's time step, so a 13 s rollout becomes 781 keyframes; tracks are stored as typed
+arrays, so writing one takes ~0.1 s. The camera follows the rover: meshcat 0.3.2's orbit
+camera always looks at the world origin, so the scene (``/meshcat``) is shifted instead.
+
+The URDF and the terrain come from ``Trajectory.meta`` (``meta["urdf"]`` or, as
+:func:`rover_dyn.rollout.simulate` writes them, ``meta["scenario"]["urdf"]`` and
+``["terrain"]``) unless given.
 
 meshcat and Pinocchio's visualiser are imported inside the functions that need them;
 when missing, :class:`ViewerUnavailableError` says how to install them.
 """
 from __future__ import annotations
 
-import argparse
 import base64
 import math
 import os
@@ -742,17 +747,24 @@ class _Scene:
     # per-sample content -----------------------------------------------------------------
     def _wheel_state(self, idx):
         """Arrow and disc transforms of samples ``idx`` (K,): dict of (K, W, ...) arrays."""
-        traj, s = self.traj, self.scales
-        centre = traj.wheel_center[idx]                         # (K, W, 3) [m]
-        force = np.nan_to_num(traj.wrench[idx, :, :3])          # (K, W, 3) [N]
+        traj = self.traj
+        return self._markers(traj.wheel_center[idx], traj.wrench[idx, :, :3], traj.slip[idx],
+                             traj.sinkage[idx])
+
+    def _markers(self, centre, force, slip, sinkage):
+        """Arrow and disc transforms from wheel centres (K, W, 3) [m], soil forces (K, W, 3)
+        [N] (world), slip ratios (K, W) and sinkages (K, W) [m]."""
+        s = self.scales
+        centre = np.asarray(centre, dtype=float)
+        force = np.nan_to_num(np.asarray(force, dtype=float))
         length = np.linalg.norm(force, axis=-1) * s.force       # (K, W) [m]
         quat = _quat_z_to(force.reshape(-1, 3)).reshape(*force.shape[:2], 4)
-        h = np.clip(np.nan_to_num(traj.sinkage[idx]), 0.0, None)
+        h = np.clip(np.nan_to_num(np.asarray(sinkage, dtype=float)), 0.0, None)
         ground = self.height(centre[..., 0], centre[..., 1]) + 0.008
         disc_pos = np.concatenate([centre[..., :2], ground[..., None]], axis=-1)
         radius = np.maximum(h * s.sinkage, 1e-4)
         return dict(centre=centre, quat=quat, length=np.maximum(length, 1e-4),
-                    color=_slip_colors(traj.slip[idx]), disc_pos=disc_pos, radius=radius)
+                    color=_slip_colors(slip), disc_pos=disc_pos, radius=radius)
 
     def _compare_pose(self, times):
         c = self.compare
@@ -766,10 +778,11 @@ class _Scene:
         z = self.height(x, y) + 0.15
         return np.column_stack([x, y, z]), _yaw_quat(yaw)
 
-    def _place(self, k: int):
-        """Set every animated node to sample ``k`` (static scene, live view)."""
+    def _place(self, k: int, st=None):
+        """Set every animated node to sample ``k`` (static scene, live view); ``st``:
+        marker state from :meth:`_markers` instead of the sample's."""
         import meshcat.transformations as tf
-        st = self._wheel_state(np.array([k]))
+        st = st if st is not None else self._wheel_state(np.array([k]))
         for j, w in enumerate(self.wheels):
             T = tf.translation_matrix(st["centre"][0, j]) @ _quat_matrix(st["quat"][0, j])
             T = T @ np.diag([1.0, 1.0, st["length"][0, j], 1.0])
@@ -778,16 +791,34 @@ class _Scene:
             r = st["radius"][0, j]
             self.vis[f"sinkage/{w}"].set_transform(
                 tf.translation_matrix(st["disc_pos"][0, j]) @ np.diag([r, r, 1.0, 1.0]))
-        if self.compare is not None:
+        if self.compare is not None and k is not None:
             pos, quat = self._compare_pose(np.array([self.traj.t[k]]))
             self.vis["compare/body"].set_transform(tf.translation_matrix(pos[0]) @ _quat_matrix(quat[0]))
 
     def show(self, k: int):
+        self.show_state(self.traj.q[k], k=k)
+
+    def show_state(self, q, wheel_center=None, force=None, slip=None, sinkage=None, k=None):
+        """Draw configuration ``q``; with wheel centres (W, 3) [m], soil forces (W, 3) [N],
+        slips (W,) and sinkages (W,) [m], the wheel markers too (``k``: a sample index)."""
         import meshcat.transformations as tf
-        self.robot.display(self.traj.q[k])
-        self._place(k)
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.model.nq,) or not np.all(np.isfinite(q)):
+            raise DataError(f"q must be a finite ({self.model.nq},) configuration; got shape {q.shape}")
+        self.robot.display(q)
+        if k is not None:
+            self._place(k)
+        elif wheel_center is not None and force is not None:
+            w = len(self.wheels)
+            zeros = np.zeros((1, w))
+            st = self._markers(np.reshape(wheel_center, (1, w, 3)), np.reshape(force, (1, w, 3)),
+                               zeros if slip is None else np.reshape(slip, (1, w)),
+                               zeros if sinkage is None else np.reshape(sinkage, (1, w)))
+            self._place(None, st)
         if self.style.follow:
-            self.vis.set_transform(tf.translation_matrix(-self._camera_target(np.array([k]))[0]))
+            x, y = q[0], q[1]
+            target = np.array([x, y, float(self.height(np.array([x]), np.array([y]))[0])])
+            self.vis.set_transform(tf.translation_matrix(-target))
 
     # animation --------------------------------------------------------------------------
     def animation(self, fps: float = DEFAULT_FPS):
@@ -962,6 +993,7 @@ def write_html(traj: Trajectory, path, urdf=None, terrain="meta", style: SceneSt
     as written by :func:`rover_dyn.rollout.simulate`; relative paths are tried against the
     repository too). terrain: "meta" reads the terrain description from the meta the same
     way; otherwise see :func:`terrain_height_function`.
+    show_rover=False draws the same scene without the rover (a reference for tests).
     compare: an optional second path, drawn as a blue ribbon with a box moving along it:
     a :class:`ComparisonPath`, a BicycleTrajectory, a Trajectory, an (M, 3) x, y, yaw array
     or a file (see :func:`comparison_path`).
@@ -1170,6 +1202,12 @@ class LiveView:
         if not -self.traj.n_samples <= k < self.traj.n_samples:
             raise ParameterError("k", k, f"[0, {self.traj.n_samples})", "LiveView.show")
         self.scene.show(k)
+
+    def show_state(self, q, wheel_center=None, force=None, slip=None, sinkage=None):
+        """Draw any state, e.g. from inside a running rollout: configuration ``q`` (nq,),
+        and optionally wheel centres (W, 3) [m], soil forces on the wheels (W, 3) [N, world],
+        slip ratios (W,), sinkages (W,) [m]."""
+        self.scene.show_state(q, wheel_center, force, slip, sinkage)
 
     def replay(self, fps: float = DEFAULT_FPS, repetitions: int = 0):
         """Send the replay animation; the browser plays it (``repetitions=0``: loop)."""

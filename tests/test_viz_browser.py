@@ -167,5 +167,14 @@ def test_live_viewer_draws_the_rover(browser, viz_short_trajectory):
             "(function(){const p = viewer.scene_tree.find(['meshcat','rover','visuals',"
             f"'front_left_wheel_0']).object.position; return Math.abs(p.x - {x_end}) < 1e-6 && p.x;}})()")
         assert got == pytest.approx(x_end, abs=1e-6)
+        # any state (as a running rollout would send it): full slip turns the arrows red
+        tr = viz_short_trajectory
+        live.show_state(tr.q[0], tr.wheel_center[0], tr.wrench[0, :, :3],
+                        slip=np.ones(len(tr.wheel_names)), sinkage=tr.sinkage[0])
+        w = tr.wheel_names[0]
+        red = browser.wait_for(f"(function(){{const c = viewer.scene_tree.find(['meshcat','forces','{w}',"
+                               "'<object>']).object.material.color; return c.r > 0.99 && c.g < 0.01 && c.toArray();})()")
+        np.testing.assert_allclose(red, viz._slip_colors(np.array(1.0)), atol=1e-3)
+
         live.replay()
         browser.wait_for("viewer.animator.actions.length > 0 && viewer.animator.playing")
