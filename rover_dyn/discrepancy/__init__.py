@@ -36,17 +36,6 @@ from .workflow import diagnose, diagnose_csv  # noqa: F401
 __all__ = ["Config", "diagnose", "diagnose_csv", "demo", "register_cli"]
 
 
-def _where(items):
-    out = {}
-    for it in items or []:
-        if "=" not in it:
-            from ..errors import ParameterError
-            raise ParameterError("--where", it, "COLUMN=VALUE")
-        k, v = it.split("=", 1)
-        out[k.strip()] = v.strip()
-    return out
-
-
 def _csv_list(text):
     return [t.strip() for t in text.split(",") if t.strip()] if text else None
 
@@ -61,7 +50,7 @@ def run_diagnose(args) -> int:
         cfg["candidates"] = tuple(sorted(parse_effects(cands)))
     result, internals = diagnose_csv(args.data, soil=args.soil, wheel_radius=args.wheel_radius_m,
                                      wheel_width=args.wheel_width_m, baseline_effects=args.baseline_effects,
-                                     slip_definition=args.slip_definition, where=_where(args.where),
+                                     slip_definition=args.slip_definition, where=args.where,
                                      channels=_csv_list(args.channels), **cfg)
     if args.out:
         write_reports(result, internals, args.out)
@@ -94,7 +83,8 @@ def register_cli(subparsers) -> None:
     p.add_argument("--candidates", help="restrict the candidates (default: every library effect not in the baseline)")
     p.add_argument("--slip-definition", default="heading", choices=("heading", "total-travel"),
                    help="heading: eq. (3); total-travel: s relative to the total travel speed (CMU test bed)")
-    p.add_argument("--where", action="append", metavar="COLUMN=VALUE", help="select rows (repeatable)")
+    p.add_argument("--where", action="append", metavar="CONDITION",
+                   help="select rows, e.g. wheel_type=lugged or slip_angle_deg<=45 (repeatable)")
     p.add_argument("--channels", help="restrict the channels (e.g. Fx_N,Fy_N)")
     p.add_argument("--holdout-fraction", type=float, default=0.25)
     p.add_argument("--folds", type=int, default=5)
@@ -124,6 +114,11 @@ def shared_data_dir() -> Path:
 DEMO_RUNS = (
     ("cmu_smooth", "cmu_3dterra_smooth.csv",
      dict(soil="cmu-sand", wheel_radius=0.058, wheel_width=0.050, slip_definition="total-travel",
+          baseline_effects="rear_contact,stress_peak_shift", sinkage_offset=True)),
+    # the domain the seed's model was written for: driving, moderate slip angles
+    ("cmu_smooth_driving_beta_le_45", "cmu_3dterra_smooth.csv",
+     dict(soil="cmu-sand", wheel_radius=0.058, wheel_width=0.050, slip_definition="total-travel",
+          where=["slip>=0", "slip_angle_deg<=45"],
           baseline_effects="rear_contact,stress_peak_shift", sinkage_offset=True)),
     ("roverdevkit_smooth", "roverdevkit_single_wheel.csv",
      dict(where={"wheel_type": "smooth"}, baseline_effects="rear_contact,stress_peak_shift")),

@@ -10,8 +10,10 @@ soil parameters can already absorb is removed):
 * identifiability index = ||projected|| / ||raw|| (largest over the effect's columns);
   below :data:`IDENTIFIABILITY_MIN` the effect is "not identifiable with this data" and
   is never named; a zero raw signature means the measured channels do not see it;
-* score test: T = r^T P_G r / s^2 with P_G the projector on the projected signature
-  columns, s^2 the reduced chi-square of the current fit; T ~ chi^2_k under the null;
+* score test: T = r^T P_G r with r the residuals in noise units and P_G the projector on
+  the projected signature columns; T ~ chi^2_k under the null when the noise estimate is
+  right (an underestimated noise makes more candidates reach the refit, where the gates
+  decide; it never names anything by itself);
 * look-alike matrix: cosine of the first principal angle between projected signatures.
 """
 from __future__ import annotations
@@ -50,7 +52,7 @@ def screen(pred, spec, fit_result, rows, candidates) -> dict:
     r0 = pred.residuals(spec, fit_result.x, rows)
     m = r0.size
     Q, _ = np.linalg.qr(fit_result.jac) if fit_result.jac.size else (np.zeros((m, 0)), None)
-    s2 = 2.0 * fit_result.cost / max(m - spec.k, 1)
+    s2 = 1.0  # residuals are in noise units: the classical score test with known noise
     # channel index of each residual entry
     ch_of = np.concatenate([np.full(int(np.isfinite(ds.y[c][rows]).sum()), i) for i, c in enumerate(ds.channels)])
     out = {}

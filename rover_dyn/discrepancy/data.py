@@ -208,7 +208,7 @@ def prepare(raw: WheelData, *, soil=None, wheel_radius=None, wheel_width=None,
         vals = v[fin]
         if vals.size >= 1 and np.ptp(vals) == 0.0:
             rows = np.flatnonzero(fin) + 1
-            raise DataError(f"{raw.path}: column {c!r}, rows {rows[0]}-{rows[-1]}: every value equals {vals[0]!r} "
+            raise DataError(f"{raw.path}: column {c!r}, rows {rows[0]}-{rows[-1]}: every value equals {float(vals[0])!r} "
                             "(no variation: nothing to fit)")
         if vals.size < 3:
             notes.append(f"{c} dropped: fewer than 3 values")

@@ -368,6 +368,9 @@ def describe_fit(sel: Selector, ev: ModelEval) -> dict:
         eff[e] = {"internal": {ev.spec.params[j].name: {"value": float(ev.fit.x[j]), "se": float(ev.fit.se[j])} for j in idx},
                   "registry": {k: v for k, v in reg.items() if k in REGISTRY_FIELDS[e]}}
     nuis = {p.name: {"value": float(ev.fit.x[j]), "se": float(ev.fit.se[j])} for j, p in enumerate(ev.spec.params) if p.effect is None}
+    at_bounds = [p.name for j, p in enumerate(ev.spec.params)
+                 if min(ev.fit.x[j] - p.lower, p.upper - ev.fit.x[j]) < 1e-3 * (p.upper - p.lower)]
     return {"effects": sorted(ev.spec.effects), "named": list(ev.spec.named), "nuisance_log_multipliers": nuis,
+            "parameters_at_bounds": at_bounds,
             "soil_first_group": P.soil_summary(ds.groups, ev.spec.params, ev.fit.x), "effect_parameters": eff,
             "identifiability": identifiability(ev.fit, ev.spec)}

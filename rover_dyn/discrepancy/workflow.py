@@ -71,6 +71,9 @@ def diagnose(ds: Dataset, config: Config) -> tuple[dict, dict]:
     if proxy:
         flags["proxy_suspected"] = sorted(set(proxy))
     ties = [st["tie"] for st in run["steps"] if st.get("tie")]
+    base_desc, final_desc = describe_fit(sel, base), describe_fit(sel, final)
+    if final_desc["parameters_at_bounds"]:
+        flags["calibration_at_bounds"] = final_desc["parameters_at_bounds"]
     if not named and remains:
         flags["discrepancy_not_explained_by_library"] = True
     gap = {"exists": bool(any(v > STRUCTURE_FACTOR for v in base.channel_error.values() if np.isfinite(v))),
@@ -109,7 +112,7 @@ def diagnose(ds: Dataset, config: Config) -> tuple[dict, dict]:
         "residual_diagnostics_before": {c: v["text"] for c, v in words_before.items()},
         "residual_diagnostics_after": {c: v["text"] for c, v in words_after.items()},
         "candidates": candidates, "ties": ties, "flags": flags,
-        "baseline_fit": describe_fit(sel, base), "final_fit": describe_fit(sel, final),
+        "baseline_fit": base_desc, "final_fit": final_desc,
         "steps": run["steps"], "data_notes": list(ds.notes),
         "settings": {k: (sorted(v) if isinstance(v, frozenset) else v) for k, v in vars(config).items()},
         "seconds": round(time.perf_counter() - t0, 2),
@@ -139,13 +142,52 @@ def diagnose_csv(path, *, soil=None, wheel_radius=None, wheel_width=None, baseli
                  slip_definition="heading", where=None, channels=None, **config) -> tuple[dict, dict]:
     """Load, validate, prepare and diagnose a single-wheel CSV (see :func:`diagnose`).
 
-    ``where``: dict column -> value selecting rows (e.g. ``{"wheel_type": "lugged"}``).
+    ``where``: row conditions, a dict column -> value (equality) or a list of strings
+    ``"COLUMN OP VALUE"`` with OP in = != <= >= < > (e.g. ``["wheel_type=lugged",
+    "slip_angle_deg<=45"]``); numeric comparison when both sides are numbers.
     """
-    pred = None
-    if where:
-        pred = lambda r: all(str(r.get(k, "")) == str(v) for k, v in where.items())  # noqa: E731
-    raw = load_wheel_data(path, rows=pred)
+    raw = load_wheel_data(path, rows=row_filter(where) if where else None)
     ds = prepare(raw, soil=soil, wheel_radius=wheel_radius, wheel_width=wheel_width,
                  slip_definition=slip_definition, channels=channels)
     cfg = Config(baseline_effects=parse_effects(baseline_effects or []), **config)
     return diagnose(ds, cfg)
+
+
+_OPS = {"<=": lambda a, b: a <= b, ">=": lambda a, b: a >= b, "!=": lambda a, b: a != b,
+        "=": lambda a, b: a == b, "<": lambda a, b: a < b, ">": lambda a, b: a > b}
+
+
+def parse_condition(text: str):
+    """(column, op, value) of ``"COLUMN OP VALUE"``."""
+    from ..errors import ParameterError
+    for op in ("<=", ">=", "!=", "=", "<", ">"):
+        if op in text:
+            col, val = text.split(op, 1)
+            if col.strip():
+                return col.strip(), op, val.strip()
+    raise ParameterError("where", text, "COLUMN OP VALUE with OP in = != <= >= < >")
+
+
+def row_filter(where):
+    """A predicate on raw CSV rows (see :func:`diagnose_csv`)."""
+    if isinstance(where, dict):
+        conds = [(k, "=", str(v)) for k, v in where.items()]
+    else:
+        conds = [parse_condition(w) for w in where]
+
+    def keep(row):
+        for col, op, val in conds:
+            from ..errors import DataError
+            if col not in row:
+                raise DataError(f"--where {col}{op}{val}: no column {col!r} (columns: {', '.join(row)})")
+            cell = str(row.get(col, ""))
+            try:
+                a, b = float(cell), float(val)
+            except ValueError:
+                a, b = cell, val
+                if op not in ("=", "!="):
+                    return False
+            if not _OPS[op](a, b):
+                return False
+        return True
+    return keep

@@ -1,0 +1,106 @@
+"""Planted-effect tests of the discrepancy workflow (fast CI subset).
+
+Thresholds written before the runs (issue 7):
+* planted: names exactly the planted effect; held-out error after <= 1.3 x the true
+  noise (pooled over channels, noise-normalised RMSE); and >= 3x below the error before
+  in the channel where the gap was largest, whenever that gap "exceeds the noise" enough
+  for a 3x drop to be possible while staying at the noise floor (before >= 3.9 sigma).
+* null: names nothing in at least 7 of 8 seeds (the full count is in the slow file).
+* two hidden effects: both named, nothing else.
+* form mismatch (Lyasko slip-sinkage, outside the library): attributed to slip_sinkage
+  and nothing else.
+* a design that cannot see an effect (beta = 0 only: no bulldozing): reported "not
+  identifiable", never named.
+Data: jfr2007 soil, seed wheel (r = 0.09 m, b = 0.11 m), 10 slips x 4 slip angles x 2
+loads = 80 rows, soil parameters perturbed +-20 %, noise 3 % of each channel's range.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from rover_dyn.discrepancy import Config, diagnose
+from rover_dyn.discrepancy.data import prepare
+from rover_dyn.discrepancy.synthetic import make_data
+from rover_dyn.terramechanics import EFFECTS
+
+BASELINE = frozenset({"rear_contact", "stress_peak_shift"})
+AFTER_MAX = 1.3          # held-out error after / noise (pooled)
+RATIO_MIN = 3.0          # before / after in the worst channel ...
+RATIO_APPLIES = 3.9      # ... when before / noise >= this (3 x 1.3)
+
+
+def run_case(planted, seed=0, noise_fraction=0.03, sinkage_law="library", **kw):
+    base = BASELINE - set(planted)
+    data, truth = make_data(planted, baseline_effects=base, seed_soil=seed, seed_noise=seed,
+                            noise_fraction=noise_fraction, sinkage_law=sinkage_law, **kw)
+    ds = prepare(data, soil="jfr2007", wheel_radius=0.09, wheel_width=0.11)
+    result, _ = diagnose(ds, Config(baseline_effects=base, seed=seed))
+    return result, truth
+
+
+def error_summary(result, truth):
+    sig = truth["sigma"]
+    before = {c: result["heldout_rmse_before"][c] / sig[c] for c in result["channels"]}
+    after = {c: result["heldout_rmse_after"][c] / sig[c] for c in result["channels"]}
+    pooled_after = float(np.sqrt(np.mean([v**2 for v in after.values()])))
+    worst = max(before, key=before.get)
+    return before, after, pooled_after, worst
+
+
+def check_planted(effect, seed, noise_fraction=0.03):
+    result, truth = run_case([effect], seed=seed, noise_fraction=noise_fraction)
+    assert result["added_effects"] == [effect], (result["conclusion"], result["candidates"])
+    before, after, pooled_after, worst = error_summary(result, truth)
+    assert pooled_after <= AFTER_MAX, (after, result["conclusion"])
+    if before[worst] >= RATIO_APPLIES:
+        assert before[worst] / after[worst] >= RATIO_MIN, (worst, before, after)
+    return before[worst] >= RATIO_APPLIES
+
+
+@pytest.mark.parametrize("effect", sorted(EFFECTS))
+def test_planted_effect_is_named_alone_and_gap_closes(effect):
+    check_planted(effect, seed=0)
+
+
+def test_planted_effects_mostly_exceed_the_noise():
+    """Not vacuous: the 3x-drop clause applies to the strong effects of the library."""
+    applies = [e for e in ("bulldozing", "rear_contact", "slip_sinkage") if check_planted(e, seed=1)]
+    assert len(applies) >= 2, applies
+
+
+def test_null_case_names_nothing():
+    named = []
+    for seed in range(8):
+        result, _ = run_case([], seed=seed)
+        if result["added_effects"]:
+            named.append((seed, result["added_effects"]))
+        assert result["candidates"], "every candidate must be listed with its reason"
+        assert all(d["why"] for d in result["candidates"])
+    assert len(named) <= 1, named
+
+
+def test_two_hidden_effects_are_both_named():
+    result, truth = run_case(["bulldozing", "slip_sinkage"], seed=1)
+    assert set(result["added_effects"]) == {"bulldozing", "slip_sinkage"}, result["candidates"]
+    _, _, pooled_after, _ = error_summary(result, truth)
+    assert pooled_after <= AFTER_MAX
+
+
+def test_form_mismatch_lyasko_attributed_to_slip_sinkage():
+    result, truth = run_case(["slip_sinkage"], seed=1, sinkage_law="lyasko")
+    assert result["added_effects"] == ["slip_sinkage"], result["candidates"]
+    before, after, _, worst = error_summary(result, truth)
+    assert worst == "sinkage_m" and before[worst] / after[worst] >= RATIO_MIN
+
+
+def test_unseen_effect_is_not_identifiable_and_not_named():
+    base = BASELINE
+    data, _ = make_data([], baseline_effects=base, betas_deg=(0.0,), slips=tuple(np.round(np.arange(0, 0.95, 0.05), 2)),
+                        channels=("Fx_N", "T_Nm", "sinkage_m"))  # F_y = 0 at beta = 0: not measured
+    ds = prepare(data, soil="jfr2007", wheel_radius=0.09, wheel_width=0.11)
+    result, _ = diagnose(ds, Config(baseline_effects=base))
+    cands = {d["name"]: d for d in result["candidates"]}
+    assert cands["bulldozing"]["outcome"] == "not_identifiable"
+    assert "bulldozing" in result["flags"]["not_identifiable"]
+    assert result["added_effects"] == []

@@ -1,0 +1,173 @@
+"""Bad input, the CLI contract, the reports (atomic), identities of the parameter maps."""
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rover_dyn import cli
+from rover_dyn.discrepancy import parameters as P
+from rover_dyn.discrepancy.calibrate import ModelSpec, Predictor
+from rover_dyn.discrepancy.data import prepare
+from rover_dyn.discrepancy.synthetic import make_data, write_csv
+from rover_dyn.errors import DataError
+from rover_dyn.terramechanics import EFFECTS
+from rover_dyn.wheel_data import load_wheel_data
+
+BASE_ARGS = ["--soil", "jfr2007", "--wheel-radius-m", "0.09", "--wheel-width-m", "0.11",
+             "--baseline-effects", "rear_contact,stress_peak_shift"]
+
+
+@pytest.fixture(scope="module")
+def good_csv(tmp_path_factory):
+    data, _ = make_data(["bulldozing"], seed_soil=0, seed_noise=0,
+                        slips=(0.0, 0.2, 0.4, 0.6, 0.8), betas_deg=(0.0, 8.0, 16.0), loads=(45.0, 70.0))
+    path = tmp_path_factory.mktemp("data") / "wheel.csv"
+    write_csv(data, path)
+    return path
+
+
+def _edit(src: Path, dst: Path, row: int, column: str, value: str):
+    lines = src.read_text().splitlines()
+    header = lines[0].split(",")
+    cells = lines[row].split(",")
+    cells[header.index(column)] = value
+    lines[row] = ",".join(cells)
+    dst.write_text("\n".join(lines) + "\n")
+    return dst
+
+
+def _run_bad(tmp_path, path, capsys):
+    out = tmp_path / "report"
+    rc = cli.main(["diagnose", str(path), *BASE_ARGS, "--out", str(out), "--json"])
+    err = capsys.readouterr().err
+    assert rc == 2
+    assert not out.exists(), "nothing may be written on bad input"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".report")], "no temp leftovers"
+    return err
+
+
+def test_missing_column(tmp_path, good_csv, capsys):
+    lines = good_csv.read_text().splitlines()
+    header = lines[0].split(",")
+    k = header.index("load_N")
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(",".join(c for j, c in enumerate(l.split(",")) if j != k) for l in lines) + "\n")
+    err = _run_bad(tmp_path, bad, capsys)
+    assert "'load_N'" in err and "missing" in err
+
+
+@pytest.mark.parametrize("column,row,value,words", [
+    ("Fx_N", 3, "nan", ["'Fx_N'", "row 3", "not finite"]),
+    ("slip", 2, "abc", ["'slip'", "row 2", "not a number"]),
+    ("slip", 4, "1.5", ["'slip'", "row 4", "outside [-1, 1]"]),
+    ("load_N", 5, "", ["'load_N'", "row 5", "empty"]),
+])
+def test_bad_values_name_column_and_row(tmp_path, good_csv, capsys, column, row, value, words):
+    bad = _edit(good_csv, tmp_path / "bad.csv", row, column, value)
+    err = _run_bad(tmp_path, bad, capsys)
+    for w in words:
+        assert w in err, err
+
+
+def test_channel_without_variation(tmp_path, good_csv, capsys):
+    lines = good_csv.read_text().splitlines()
+    header = lines[0].split(",")
+    k = header.index("Fy_N")
+    rows = [lines[0]]
+    for l in lines[1:]:
+        c = l.split(",")
+        c[k] = "0"
+        rows.append(",".join(c))
+    bad = tmp_path / "bad.csv"
+    bad.write_text("\n".join(rows) + "\n")
+    err = _run_bad(tmp_path, bad, capsys)
+    assert "'Fy_N'" in err and "rows 1-" in err and "no variation" in err
+
+
+def test_cli_json_contract_and_reports(tmp_path, good_csv, capsys):
+    out = tmp_path / "report"
+    out.mkdir()
+    (out / "stale.txt").write_text("old report")  # replaced as a whole at the end
+    rc = cli.main(["diagnose", str(good_csv), *BASE_ARGS, "--out", str(out), "--json"])
+    assert rc == 0
+    res = json.loads(capsys.readouterr().out)
+    for key in ("added_effects", "heldout_rmse_before", "heldout_rmse_after", "noise_estimate", "candidates"):
+        assert key in res
+    assert res["added_effects"] == ["bulldozing"]
+    assert set(res["heldout_rmse_before"]) == set(res["channels"]) == set(res["noise_estimate"])
+    assert {d["name"] for d in res["candidates"]} == set(EFFECTS) - {"rear_contact", "stress_peak_shift"}
+    for d in res["candidates"]:
+        assert "score" in d and d["why"]
+    assert res["heldout_rmse_after"]["Fy_N"] < res["heldout_rmse_before"]["Fy_N"] / 2
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["predicted_vs_measured.png", "report.json", "report.md", "residuals.png"]
+    assert json.loads((out / "report.json").read_text())["added_effects"] == ["bulldozing"]
+    md = (out / "report.md").read_text()
+    assert "bulldozing" in md and "Held-out error" in md
+    assert (out / "residuals.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".report")]
+
+
+def test_failure_while_writing_leaves_nothing(tmp_path, good_csv, monkeypatch, capsys):
+    from rover_dyn.discrepancy import report
+    from rover_dyn.errors import RoverDynError
+
+    def boom(*a, **k):
+        raise RoverDynError("plot failed")
+    monkeypatch.setattr(report, "plots", boom)
+    out = tmp_path / "report"
+    rc = cli.main(["diagnose", str(good_csv), *BASE_ARGS, "--out", str(out)])
+    assert rc == 2
+    assert not out.exists()
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".report")]
+
+
+@pytest.mark.parametrize("effect", sorted(EFFECTS))
+def test_effect_at_null_is_exactly_the_baseline(effect):
+    """Through the workflow's own parameter maps: x = 0 for the effect == model without it."""
+    data, _ = make_data([], slips=(0.0, 0.3, 0.9), betas_deg=(0.0, 10.0), loads=(60.0,))
+    data.numeric["grouser_height_m"] = np.full(len(data), 0.01)
+    for radius in (None,):
+        ds = prepare(data, soil="jfr2007", wheel_radius=radius or 0.09, wheel_width=0.11)
+        pred = Predictor(ds)
+        base = ModelSpec(frozenset({"rear_contact"}), tuple(P.nuisance_parameters(ds.groups)))
+        x = np.array([0.1, -0.05, 0.2, 0.1, -0.1])
+        with_e = base.with_effect(effect, ds.groups) if effect != "rear_contact" else base.without_effect("rear_contact").with_effect("rear_contact", ds.groups)
+        ref_spec = base if effect != "rear_contact" else base.without_effect("rear_contact")
+        p0, _ = pred.predict(ref_spec, x)
+        p1, _ = pred.predict(with_e, with_e.embed(ref_spec, x))
+        for c in ds.channels:
+            np.testing.assert_allclose(p1[c], p0[c], rtol=1e-12, atol=1e-12)
+        # and away from the null it does change something
+        xe = with_e.embed(ref_spec, x)
+        for j, p in enumerate(with_e.params):
+            if p.effect == effect:
+                xe[j] = p.typical
+        p2, _ = pred.predict(with_e, xe)
+        assert max(np.max(np.abs(p2[c] - p0[c])) for c in ds.channels) > 1e-6
+
+
+def test_noise_estimate_without_replicates_is_close():
+    data, truth = make_data([], seed_soil=3, seed_noise=3)
+    ds = prepare(data, soil="jfr2007", wheel_radius=0.09, wheel_width=0.11)
+    for c in ds.channels:
+        assert 0.6 <= ds.noise[c] / truth["sigma"][c] <= 1.5, (c, ds.noise[c], truth["sigma"][c])
+        assert "difference-based" in ds.noise_method[c]
+
+
+def test_total_travel_slip_conversion():
+    """CMU definition (total travel speed V): at beta = 0 identical; at 90 deg a spinning
+    wheel has heading slip 1 and a locked wheel 0 (no motion along the heading)."""
+    from rover_dyn.discrepancy.data import _convert_total_travel_slip
+    s = np.array([-0.5, 0.0, 0.5, 0.9, 0.5, -1.0])
+    b = np.radians([0.0, 0.0, 0.0, 0.0, 90.0, 90.0])
+    out = _convert_total_travel_slip(s, b)
+    np.testing.assert_allclose(out[:4], s[:4], atol=1e-9)
+    assert out[4] == pytest.approx(1.0) and abs(out[5]) < 1e-6
+    # at 45 deg and s_total = 0 (r w = V): heading slip (V - V cos45)/V
+    o = _convert_total_travel_slip(np.array([0.0]), np.radians([45.0]))
+    assert o[0] == pytest.approx(1 - math.cos(math.radians(45.0)))
