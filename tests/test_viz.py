@@ -343,6 +343,24 @@ def test_live_server_binds_127_0_0_1_only_and_a_taken_port_fails_clearly(viz_sho
     assert live.server.proc.poll() is not None  # stopped on exit
 
 
+def test_a_taken_free_port_is_reported_and_another_picked(monkeypatch):
+    import io
+    import socket
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        busy = taken.getsockname()[1]
+        picks = iter([busy, viz.free_port()])
+        monkeypatch.setattr(viz, "free_port", lambda host=viz.LOCALHOST: next(picks))
+        log = io.StringIO()
+        server = viz.MeshcatServer(log=log)
+        try:
+            assert server.port != busy
+            assert f"port {busy} on 127.0.0.1 is taken, trying another" in log.getvalue()
+        finally:
+            server.close()
+
+
 def test_port_is_validated():
     with pytest.raises(ParameterError, match="port"):
         viz.MeshcatServer(port=70000)
