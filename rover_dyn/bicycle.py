@@ -72,8 +72,9 @@ of the CoM u (forward), v (left) [m/s], yaw rate r [rad/s]; axle i at x_i = +L_f
 
 n_i = 2 wheels per axle; F_x,i, F_y,i the force ON the wheel in its frame (y left).
 
-* :func:`simulate_linear`, the seed's bicycle model: constant forward speed
-  u = r ω (1 − s_0) (the free-rolling speed at the operating slip), linear tyres
+* :func:`simulate_linear`, the seed's bicycle model: constant forward speed u from
+  :meth:`BicycleModel.vehicle_speed` (the CoM speed at which the two axles, both spinning
+  at ω, roll on average at the free-rolling speed r ω (1 − s_0)), linear tyres
   F_y,i = −C_i α_i with the slip angle α_i = atan2(v + x_i r, u) − δ_i, no F_x, no M_z.
 * :func:`simulate_nonlinear`: the contact law per axle (F_x, F_y, M_z from
   ``terramechanics.contact_wrench`` at the commanded spin rate ω and the quasi-static
@@ -81,7 +82,7 @@ n_i = 2 wheels per axle; F_x,i, F_y,i the force ON the wheel in its frame (y lef
   longitudinal dynamics. It isolates what lumping the left and right wheels costs
   (all-wheel vs nonlinear) from what linearising the tyre costs (nonlinear vs linear).
 
-Both start at the CoM (0, 0), ψ = 0, u = r ω (1 − s_0), v = r = 0: the all-wheel
+Both start at the CoM (0, 0), ψ = 0, that u, v = r = 0: the all-wheel
 rollout starts from rest after settling, and its spin-up takes ~0.1 s (a few mm).
 """
 from __future__ import annotations
@@ -491,8 +492,28 @@ class BicycleModel:
         return math.sqrt(-1.0 / k) if k < 0 else math.inf
 
     def free_rolling_speed(self, wheel_speed: float) -> float:
-        """u = r ω (1 − s_0) [m/s], the forward speed at commanded spin rate ω [rad/s]."""
+        """r ω (1 − s_0) [m/s]: the travel speed of a wheel spinning at ω [rad/s] at the
+        operating slip."""
         return self.geometry.wheel.radius * wheel_speed * (1.0 - self.slip)
+
+    def vehicle_speed(self, wheel_speed: float, delta_f: float, delta_r: float = 0.0) -> tuple[float, float]:
+        """(V, u): CoM speed and its forward component [m/s] when both axles spin at ω.
+
+        On the kinematic turn the two axle centres run at speeds proportional to their
+        distances R_f, R_r from the instantaneous centre; one spin rate cannot match both,
+        and with equal stiffnesses the compromise is their mean at the free-rolling speed:
+        V = r ω (1 − s_0) · 2 R_cg / (R_f + R_r), u = V cos β_kin (β_kin the kinematic body
+        slip angle). Straight or crab: V = r ω (1 − s_0), u = V cos δ."""
+        g = self.geometry
+        turn = kinematic_turn(g, delta_f, delta_r)
+        v_wheel = self.free_rolling_speed(wheel_speed)
+        if math.isinf(turn.radius):
+            return v_wheel, v_wheel * math.cos(delta_f)
+        x_c, y_c = turn.centre
+        r_f = math.hypot(g.front_axle_to_com - x_c, y_c)
+        r_r = math.hypot(-g.com_to_rear_axle - x_c, y_c)
+        V = v_wheel * 2.0 * abs(turn.radius) / (r_f + r_r)
+        return V, V * math.cos(turn.body_slip)
 
     def contact_model(self):
         if self._contact is None:
@@ -629,13 +650,13 @@ def _pose_rates(state):
 def simulate_linear(bm: BicycleModel, delta_f: float, delta_r: float = 0.0, wheel_speed: float = 0.4,
                     duration: float = 13.0, sample_dt: float = 0.01) -> BicycleTrajectory:
     """The seed's bicycle model as a dynamic single track (module docstring): constant
-    u = r ω (1 − s_0), linear tyres F_y,i = −C_i α_i. Integrated with Radau (the lateral
+    u (:meth:`BicycleModel.vehicle_speed`), linear tyres F_y,i = −C_i α_i. Integrated with Radau (the lateral
     time constant m u / (2 (C_f + C_r)) is ~1 ms at the seed's speed), rtol 1e-8."""
     _check_run(bm, delta_f, delta_r, wheel_speed, duration, sample_dt, "simulate_linear")
     g = bm.geometry
     m, iz, n = g.mass, g.yaw_inertia, g.wheels_per_axle
     axles = ((g.front_axle_to_com, delta_f, bm.C_f), (-g.com_to_rear_axle, delta_r, bm.C_r))
-    u0 = bm.free_rolling_speed(wheel_speed)
+    _, u0 = bm.vehicle_speed(wheel_speed, delta_f, delta_r)
 
     def wheel_slip_angles(v, r):  # β_i = velocity direction − heading (eq. 4); α_i = −β_i
         return [math.atan2(v + xi * r, u0) - d for xi, d, _ in axles]
@@ -711,7 +732,7 @@ def simulate_nonlinear(bm: BicycleModel, delta_f: float, delta_r: float = 0.0, w
         return [xd, yd, psid, fxb.sum() / m + v * r, fyb.sum() / m - u * r,
                 (float(xs @ fyb) + n * M[:, 2].sum()) / iz]
 
-    u0 = bm.free_rolling_speed(wheel_speed)
+    _, u0 = bm.vehicle_speed(wheel_speed, delta_f, delta_r)
     t_eval = _sample_times(duration, sample_dt)
     sol = integrate.solve_ivp(rhs, (0.0, duration), [0.0, 0.0, 0.0, u0, 0.0, 0.0], method="LSODA",
                               t_eval=t_eval, rtol=1e-6, atol=1e-9)

@@ -163,6 +163,13 @@ def _scenario(urdf, soil, steer_deg, pattern, wheel_speed, duration, dt, integra
     elif commands == "kinematic":
         df, dr = bic.axle_steer(math.radians(steer_deg), pattern)
         st, om = bic.kinematic_wheel_commands(geometry, df, dr, geometry.wheel.radius * wheel_speed)
+        if np.max(np.abs(om)) > geometry.wheel_speed_limit:
+            raise ParameterError("wheel_speed_rad_s", wheel_speed,
+                                 f"a speed whose fastest (outer) wheel stays within the drive limit {geometry.wheel_speed_limit:g} "
+                                 f"rad/s with kinematic commands (it would need {np.max(np.abs(om)):.3g} rad/s)", "steer")
+        if np.max(np.abs(st)) > geometry.steer_limit:
+            raise ParameterError("steer_deg", steer_deg, f"an angle whose inner (Ackermann) wheel stays within "
+                                 f"{math.degrees(geometry.steer_limit):.4g} deg", "steer")
         steer, omega = [float(v) for v in np.degrees(st)], [float(v) for v in om]
     else:
         raise ParameterError("commands", commands, " | ".join(COMMAND_MODES), "steer")
@@ -253,7 +260,7 @@ def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s:
     bt = bic.simulate_linear(model, d_f, d_r, wheel_speed_rad_s, duration_s, sample_dt)
     nt = bic.simulate_nonlinear(model, d_f, d_r, wheel_speed_rad_s, duration_s, sample_dt) if single_track else None
     kin = bic.kinematic_turn(geometry, d_f, d_r)
-    speed = model.free_rolling_speed(wheel_speed_rad_s)
+    speed, _ = model.vehicle_speed(wheel_speed_rad_s, d_f, d_r)
     ss = model.steady_state(speed, d_f, d_r)
 
     t = traj.t
@@ -554,7 +561,7 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                     st = _steady(bt.t, 0.5)
                     cell["bicycle"] = _cell_values(x[st], y[st], yaw[st], speed[st], yr[st], beta[st], kin.radius,
                                                    abs(model.slip))
-                    cell["bicycle"]["eq1_radius_m"] = model.steady_state(model.free_rolling_speed(w), d_f, d_r).radius
+                    cell["bicycle"]["eq1_radius_m"] = model.steady_state(model.vehicle_speed(w, d_f, d_r)[0], d_f, d_r).radius
                     ra, rb = cell["all_wheel"].get("radius_m"), cell["bicycle"]["radius_m"]
                     if ra is not None:
                         err = _rel(rb, ra)

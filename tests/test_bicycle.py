@@ -237,3 +237,18 @@ def test_bicycle_trajectory_csv(model, tmp_path):
     rows = p.read_text().splitlines()
     assert rows[0].startswith("t_s,x_m,y_m,yaw_rad")
     assert len(rows) == 1 + len(tr.t) == 12
+
+
+def test_vehicle_speed_from_one_spin_rate(model, geom):
+    v_wheel = model.free_rolling_speed(0.4)
+    assert v_wheel == pytest.approx(0.09 * 0.4 * (1 - model.slip))
+    d = math.radians(20)
+    V, u = model.vehicle_speed(0.4, d, d)            # crab: the body moves at the wheel speed along delta
+    assert V == pytest.approx(v_wheel) and u == pytest.approx(v_wheel * math.cos(d))
+    V, u = model.vehicle_speed(0.4, d, 0.0)          # front steer: axle speeds straddle the rim speed
+    turn = bic.kinematic_turn(geom, d, 0.0)
+    x_c, y_c = turn.centre
+    r_f, r_r = math.hypot(0.3 - x_c, y_c), math.hypot(-0.3 - x_c, y_c)
+    omega_yaw = V / turn.radius
+    assert omega_yaw * r_r < v_wheel < omega_yaw * r_f
+    assert 0.5 * omega_yaw * (r_f + r_r) == pytest.approx(v_wheel, rel=1e-12)

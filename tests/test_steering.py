@@ -135,9 +135,10 @@ def test_plus_minus_delta_mirror():
 
 def test_seed_experiment_cli_writes_everything_and_the_models_differ(tmp_path, capsys):
     """The issue's command. On loose soil (jfr2007) the all-wheel model turns wider than the
-    bicycle model: measured 2.07 m vs 1.68 m, end points 3.5 cm apart after 13 s (8 % of
-    the path). Asserted: the bicycle radius is more than 10 % too small and the end points
-    more than 2 cm apart; the summary states both."""
+    bicycle model: measured 2.07 m vs 1.68 m (-18.9 %), end points 2.3 cm apart after 13 s
+    (5 % of the path), 1.5 cm off the bicycle's path, headings 3.4 deg apart. Asserted: the
+    bicycle radius more than 10 % too small, end points more than 1.5 cm apart and more
+    than 1 cm off the bicycle path; the summary states them."""
     out = tmp_path / "steer"
     rc = main(["steer", "--soil", "jfr2007", "--steer-deg", "20", "--wheel-speed-rad-s", "0.4",
                "--duration-s", "13", "--out", str(out)])
@@ -152,7 +153,9 @@ def test_seed_experiment_cli_writes_everything_and_the_models_differ(tmp_path, c
         assert set(fin) >= {"x_m", "y_m", "heading_deg"}
         assert s["models"][model]["steady_radius_m"] > 0
     c = s["comparison"]
-    assert c["end_point_distance_m"] > 0.02
+    assert c["end_point_distance_m"] > 0.015
+    assert c["end_distance_to_bicycle_path_m"] > 0.01
+    assert c["heading_difference_deg"] < -2.0      # the all-wheel model turns less
     assert c["radius_error_of_bicycle_pct"] < -10.0
     assert s["models"]["all_wheel"]["steady_radius_m"] > 1.1 * s["kinematic"]["radius_m"]
     assert s["models"]["bicycle"]["steady_radius_m"] == pytest.approx(s["kinematic"]["radius_m"], rel=1e-3)
