@@ -115,6 +115,41 @@ def path_distance(x_a, y_a, x_b, y_b) -> float:
     return float(np.min(np.hypot(ax + tt * dx - x_a, ay + tt * dy - y_a)))
 
 
+def yaw_moment_budget(traj, urdf="urdf/rover4.urdf", window=None) -> dict:
+    """Mean yaw moment [N m] about the base origin of the soil forces on the wheels, split
+    into the drawbar pulls (force along each wheel's heading), the side forces (across it)
+    and the wheels' own moments M_z, over ``window`` (boolean mask of samples; default
+    the last half). In a steady turn they sum to ~0: the differential drawbar pull of
+    wheels at one spin rate turns the rover out of the turn, the side forces hold it in."""
+    from .vehicle import load_vehicle
+
+    veh = load_vehicle(urdf)
+    pose = traj.base_pose_planar()
+    st = _steady(traj.t, 0.5) if window is None else window
+    names = list(traj.wheel_names)
+    out = {"drawbar_pull_Nm": 0.0, "side_force_Nm": 0.0, "wheel_moments_Nm": 0.0, "per_wheel": {}}
+    for w in veh.wheels:
+        i = names.index(w.name)
+        delta = traj.q[:, veh.joint_index_q(w.steer_joint)] if w.steer_joint else 0.0
+        head = pose[:, 2] + delta
+        hx, hy = np.cos(head), np.sin(head)
+        F = traj.wrench[:, i, :3]
+        rx, ry = traj.wheel_center[:, i, 0] - pose[:, 0], traj.wheel_center[:, i, 1] - pose[:, 1]
+        f_long = F[:, 0] * hx + F[:, 1] * hy
+        f_lat = -F[:, 0] * hy + F[:, 1] * hx
+        m_long = rx * (f_long * hy) - ry * (f_long * hx)          # r × (f_long h)
+        m_lat = rx * (f_lat * hx) - ry * (-f_lat * hy)            # r × (f_lat n), n = (−hy, hx)
+        m_own = traj.wrench[:, i, 5]
+        row = {"drawbar_pull_N": float(f_long[st].mean()), "side_force_N": float(f_lat[st].mean()),
+               "yaw_moment_drawbar_Nm": float(m_long[st].mean()), "yaw_moment_side_Nm": float(m_lat[st].mean())}
+        out["per_wheel"][w.name] = row
+        out["drawbar_pull_Nm"] += row["yaw_moment_drawbar_Nm"]
+        out["side_force_Nm"] += row["yaw_moment_side_Nm"]
+        out["wheel_moments_Nm"] += float(m_own[st].mean())
+    out["sum_Nm"] = out["drawbar_pull_Nm"] + out["side_force_Nm"] + out["wheel_moments_Nm"]
+    return out
+
+
 def _steady(t, frac=0.5):
     return t >= t[0] + (1.0 - frac) * (t[-1] - t[0])
 
@@ -303,6 +338,7 @@ def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s:
             "mean_abs_wheel_slip_all_wheel": mean_abs_slip,
         },
         "wheels_all_wheel": wheels,
+        "yaw_moment_budget_all_wheel": yaw_moment_budget(traj, urdf, st),
         "wall_s": {"all_wheel": wall_all},
     }
     if nt is not None:
@@ -322,9 +358,13 @@ def _explain(s: dict) -> str:
     if c.get("radius_error_of_bicycle_pct") is not None:
         parts.append(f"Steady radius: all-wheel {s['models']['all_wheel']['steady_radius_m']:.3f} m, bicycle "
                      f"{s['models']['bicycle']['steady_radius_m']:.3f} m (bicycle off by {c['radius_error_of_bicycle_pct']:+.1f} %).")
+    ym = s.get("yaw_moment_budget_all_wheel", {})
+    moment = (f" (yaw moment of the drawbar pulls {ym['drawbar_pull_Nm']:+.2f} N m, held by the side forces "
+              f"{ym['side_force_Nm']:+.2f} N m and the wheel moments {ym['wheel_moments_Nm']:+.2f} N m)") if ym else ""
     parts.append(f"The bicycle model lumps left and right wheels; with every wheel at one spin rate the inner and "
                  f"outer wheels of the all-wheel model must slip differently (steady mean slip: {slips}), and that "
-                 f"differential drawbar pull is a yaw moment against the turn that no single track has. "
+                 f"differential drawbar pull is a yaw moment against the turn that no single track has{moment}; "
+                 f"the side forces that balance it need slip angles, which widen the turn. "
                  f"K_s v^2 = {s['bicycle_model']['stability_factor_s2_per_m2'] * s['bicycle_model']['speed_m_s'] ** 2:.2e} "
                  f"at this speed, so eq. (1) gives the kinematic radius.")
     return " ".join(parts)

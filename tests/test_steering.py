@@ -160,9 +160,16 @@ def test_seed_experiment_cli_writes_everything_and_the_models_differ(tmp_path, c
     assert s["models"]["all_wheel"]["steady_radius_m"] > 1.1 * s["kinematic"]["radius_m"]
     assert s["models"]["bicycle"]["steady_radius_m"] == pytest.approx(s["kinematic"]["radius_m"], rel=1e-3)
     assert "apart" in s["explanation"]
-    # the inner wheels are braked and the outer wheels driven in the all-wheel model
+    # at one spin rate the inner (left) wheels, on the shorter path, drive (s > 0) and the
+    # outer wheels brake (s < 0) ...
     w = s["wheels_all_wheel"]
     assert w["front_left_wheel"]["slip_mean"] > 0 > w["front_right_wheel"]["slip_mean"]
+    assert w["rear_left_wheel"]["slip_mean"] > 0 > w["rear_right_wheel"]["slip_mean"]
+    # ... so the drawbar pulls turn the rover out of the (left) turn, and in the steady turn
+    # the side forces balance them: the yaw-moment budget closes to 1 % (measured 1e-8)
+    ym = s["yaw_moment_budget_all_wheel"]
+    assert ym["drawbar_pull_Nm"] < -1.0 < 1.0 < ym["side_force_Nm"]
+    assert abs(ym["sum_Nm"]) < 0.01 * abs(ym["drawbar_pull_Nm"])
     header = (out / "trajectory_bicycle.csv").read_text().splitlines()[0]
     assert header.startswith("t_s,x_m,y_m,yaw_rad")
     assert "steer: all-wheel radius" in capsys.readouterr().out
