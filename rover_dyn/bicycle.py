@@ -33,8 +33,12 @@ with K per tyre), which is the same expression: K_s > 0 is *understeer* (the rad
 with speed), K_s < 0 oversteer (critical speed v_c = sqrt(−1/K_s)), K_s = 0 neutral.
 With C_i = c_i W_i (c_i [1/rad] the load-normalised stiffness) eq. (2) becomes
 K_s = (1/c_f − 1/c_r) / (g L): the axle loads set the sign only through how C grows with
-load. On loose soil C grows less than linearly with W (sinkage and bulldozing), so a
-forward CoM (front axle heavier, c_f < c_r) gives K_s > 0; the symmetric rover4 is neutral.
+load. With the seed's contact law on jfr2007 C grows *faster* than W (the bulldozing force
+grows like h², and h with W), e.g. C/W = 6.13 /rad at W = 114 N and 5.19 /rad at 57 N: a
+forward CoM (front axle heavier, c_f > c_r) gives K_s < 0 (oversteer: L_f = 0.2 m,
+L_r = 0.4 m gives K_s = −0.0050 s²/m², critical speed 14 m/s), a rearward CoM K_s > 0. A
+pneumatic tyre does the opposite (C saturates with load). The symmetric rover4 is neutral.
+(Tested: ``tests/test_bicycle.py::test_stability_factor_has_the_sign_the_axle_loads_imply``.)
 
 The classical steady-state radius is ρ = L (1 + K_s v²) / δ (:func:`turning_radius`).
 The seed's eq. (1) as printed, ρ = L / {δ (1 + K_s v²)}, puts the factor in the

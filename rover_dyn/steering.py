@@ -33,6 +33,28 @@ Definitions used throughout:
   tolerance over the speeds swept, else neutral;
 * classification of a cell: understeer if ρ_all_wheel / ρ_kin > 1 + tol, oversteer if
   < 1 − tol, else neutral (tol = 2 %).
+
+Wheel commands: ``equal`` (the seed: every wheel at one spin rate ω, both wheels of a
+steered axle at the same δ) or ``kinematic`` (Ackermann angles and each wheel at its
+rolling rate about the single track's instantaneous centre).
+
+Where and why the models part (rover4, measured; see the tests for the tolerances):
+
+* with equal commands the inner and outer wheels cannot all roll: the inner ones drive
+  (s > 0), the outer ones brake (s < 0). Their differential drawbar pull is a yaw moment
+  out of the turn (−10.3 N m at δ = 20°, ω = 0.4 rad/s on jfr2007) that the side forces
+  must balance (+10.3 N m, :func:`yaw_moment_budget`), which needs slip angles: the
+  all-wheel radius is 15–32 % larger than the kinematic one for δ = 5–30°, growing with
+  the wheels' slip, independent of speed up to the drive limit (K_s v² < 1e-4 there);
+* the bicycle model has no such moment (one wheel per axle) and gives the kinematic
+  radius at the seed's speed whatever the soil; the single track with the contact law
+  per axle (:func:`rover_dyn.bicycle.simulate_nonlinear`) stays within 0.6 % of it;
+* with kinematic commands the conflict is gone and the all-wheel model agrees with the
+  bicycle model on loose soil too (to 0.02 %).
+* the low-speed *stiff-soil* limit reaches L/δ only with kinematic commands: with equal
+  commands a stiff soil makes it worse (ρ/ρ_kin = 1.8 at δ = 10° on a soil with 1 mm
+  sinkage), because the side force loses its bulldozing part (C = 235 N/rad instead of
+  488) while the longitudinal stiffness stays large.
 """
 from __future__ import annotations
 
