@@ -28,7 +28,8 @@ Definitions used throughout:
 * effective stability factor K_eff: the slope of ρ/ρ_0 − 1 against v², fitted by least
   squares over the speeds of each steering angle (ρ_0 the fitted zero-speed radius),
   i.e. ρ = ρ_0 (1 + K_eff v²), the form of eq. (1); the low-speed ratio ρ_0/ρ_kin is
-  reported beside it (on loose soil it, not K_eff v², dominates);
+  reported beside it (on loose soil it, not K_eff v², dominates), and so is the K_s that
+  eq. (1) would need to reproduce the all-wheel radius at the slowest speed swept;
 * speed trend of a steering angle: understeer / oversteer if |K_eff| v_max² exceeds the
   tolerance over the speeds swept, else neutral;
 * classification of a cell: understeer if ρ_all_wheel / ρ_kin > 1 + tol, oversteer if
@@ -697,6 +698,12 @@ def _fit_stability(cells, soil_name, slope, model, geometry):
             kv2 = k * float(v2.max())
             trend = "understeer" if kv2 > CLASSIFY_TOL else "oversteer" if kv2 < -CLASSIFY_TOL else "neutral"
             fit["speed_trend"] = trend
+            # the K_s eq. (1) would need to reproduce the all-wheel radius at the slowest speed
+            # swept (and that value would then be wrong at every other speed)
+            slow = min(rows, key=lambda c: c["all_wheel"]["speed_m_s"])
+            if math.isfinite(kin):
+                fit["K_needed_at_slowest_speed_s2_per_m2"] = float(
+                    (abs(slow["all_wheel"]["radius_m"]) / kin - 1.0) / slow["all_wheel"]["speed_m_s"] ** 2)
             fit["low_speed_character"] = _classify(fit["rho0_over_kinematic"]) if fit["rho0_over_kinematic"] else "n/a"
         out.append(fit)
     return out
@@ -885,5 +892,6 @@ def _run_map(args) -> int:
         if "K_eff_s2_per_m2" in f:
             print(f"  {f['soil']} slope {f['slope_deg']:g} δ {f['steer_deg']:g}°: ρ_0/ρ_kin {f['rho0_over_kinematic']:.3f} "
                   f"({f['low_speed_character']}), K_eff {f['K_eff_s2_per_m2']:.3g} s^2/m^2 ({f['speed_trend']}), "
-                  f"bicycle K_s {f['bicycle_K_s_s2_per_m2']:.3g}")
+                  f"bicycle K_s {f['bicycle_K_s_s2_per_m2']:.3g}; eq. (1) would need K_s = "
+                  f"{f.get('K_needed_at_slowest_speed_s2_per_m2', float('nan')):.3g} at the slowest speed")
     return 0
