@@ -213,7 +213,8 @@ def check_commands(geometry: bic.BicycleGeometry, steer_deg, wheel_speed, patter
         raise ParameterError("duration_s", duration, "> 0 [s]", context)
 
 
-def _scenario(urdf, soil, steer_deg, pattern, wheel_speed, duration, dt, integrator, terrain, commands, geometry, settle_s):
+def _scenario(urdf, soil, steer_deg, pattern, wheel_speed, duration, dt, integrator, terrain, commands, geometry, settle_s,
+              effects=None):
     from .rollout import Scenario
 
     if commands == "equal":
@@ -232,7 +233,8 @@ def _scenario(urdf, soil, steer_deg, pattern, wheel_speed, duration, dt, integra
     else:
         raise ParameterError("commands", commands, " | ".join(COMMAND_MODES), "steer")
     return Scenario(urdf=urdf, soil=soil, steer_deg=steer, steer_pattern=pattern, wheel_speed_rad_s=omega,
-                    duration_s=duration, dt=dt, integrator=integrator, terrain=terrain, settle_s=settle_s)
+                    duration_s=duration, dt=dt, integrator=integrator, terrain=terrain, settle_s=settle_s,
+                    effects=effects)
 
 
 # --------------------------------------------------------------------------------------
@@ -293,11 +295,13 @@ def _rel(a, b):
 def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s: float = 0.4, duration_s: float = 13.0,
                      steer_pattern: str = "front", urdf="urdf/rover4.urdf", dt: float = 1e-3,
                      integrator: str = "semi_implicit", terrain=None, commands: str = "equal",
-                     single_track: bool = True, steady_fraction: float = 0.5, settle_s: float = 1.0) -> SteerResult:
+                     single_track: bool = True, steady_fraction: float = 0.5, settle_s: float = 1.0,
+                     effects=None) -> SteerResult:
     """The seed's experiment (V.C): constant ω and δ for ``duration_s``; all-wheel model vs
     bicycle model (and the single track with the contact law). ``commands``: "equal" (every
     wheel at ω and the pattern's δ, as in the seed) or "kinematic" (Ackermann angles and
-    each wheel's rolling rate about the kinematic centre, CoM speed r ω)."""
+    each wheel's rolling rate about the kinematic centre, CoM speed r ω). ``effects``: the
+    contact-law effects of both models (None: all on; see ``rover_dyn.terramechanics.EFFECTS``)."""
     from .rollout import simulate
 
     soil_params = _check_soil(soil)
@@ -307,11 +311,11 @@ def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s:
         raise ParameterError("commands", commands, " | ".join(COMMAND_MODES), "steer")
     if not (0.0 < steady_fraction <= 1.0):
         raise ParameterError("steady_fraction", steady_fraction, "0 < fraction <= 1", "steer")
-    model = bic.bicycle_model(geometry, soil_params)
+    model = bic.bicycle_model(geometry, soil_params, effects=effects)
     d_f, d_r = bic.axle_steer(math.radians(steer_deg), steer_pattern)
     wall0 = time.perf_counter()
     scen = _scenario(urdf, soil, steer_deg, steer_pattern, wheel_speed_rad_s, duration_s, dt, integrator, terrain,
-                     commands, geometry, settle_s)
+                     commands, geometry, settle_s, effects)
     traj = simulate(scen)
     wall_all = time.perf_counter() - wall0
     sample_dt = float(np.median(np.diff(traj.t))) if traj.n_samples > 1 else 0.01
@@ -341,6 +345,7 @@ def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s:
     summary = {
         "command": {"soil": soil_params.name, "steer_deg": steer_deg, "steer_pattern": steer_pattern,
                     "wheel_speed_rad_s": wheel_speed_rad_s, "duration_s": duration_s, "commands": commands,
+                    "effects": "all" if effects is None else effects,
                     "terrain": terrain, "urdf": str(urdf), "dt_s": dt, "integrator": integrator,
                     "steady_window": f"last {steady_fraction:.0%} of the run"},
         "models": models,
@@ -834,6 +839,7 @@ def register_cli(subparsers) -> None:
     p.add_argument("--commands", default="equal", choices=COMMAND_MODES,
                    help="equal: every wheel at ω (seed); kinematic: Ackermann angles and rolling rates")
     p.add_argument("--terrain", default=None, help="flat (default) or slope:<deg>[:<uphill_yaw_deg>]")
+    p.add_argument("--effects", default=None, help="comma-separated contact-law effects for both models (default: all)")
     p.add_argument("--urdf", default="urdf/rover4.urdf")
     p.add_argument("--dt", type=float, default=1e-3, help="all-wheel time step [s] (default 1e-3)")
     p.add_argument("--integrator", default="semi_implicit", help="rollout integrator (default semi_implicit)")
@@ -863,7 +869,8 @@ def register_cli(subparsers) -> None:
 def _run_steer(args) -> int:
     res = steer_experiment(soil=args.soil, steer_deg=args.steer_deg, wheel_speed_rad_s=args.wheel_speed_rad_s,
                            duration_s=args.duration_s, steer_pattern=args.steer_pattern, urdf=args.urdf, dt=args.dt,
-                           integrator=args.integrator, terrain=args.terrain, commands=args.commands)
+                           integrator=args.integrator, terrain=args.terrain, commands=args.commands,
+                           effects=args.effects)
     out = write_steer_outputs(res, args.out)
     s = res.summary
     print(f"steer: all-wheel radius {_fmt(s['models']['all_wheel']['steady_radius_m'])} m, bicycle "
