@@ -118,7 +118,7 @@ DEMO_RUNS = (
     # the domain the seed's model was written for: driving, moderate slip angles
     ("cmu_smooth_driving_beta_le_45", "cmu_3dterra_smooth.csv",
      dict(soil="cmu-sand", wheel_radius=0.058, wheel_width=0.050, slip_definition="total-travel",
-          where=["slip>=0", "slip_angle_deg<=45"],
+          where=["slip>=-0.05", "slip_angle_deg<=45"],
           baseline_effects="rear_contact,stress_peak_shift", sinkage_offset=True)),
     ("roverdevkit_smooth", "roverdevkit_single_wheel.csv",
      dict(where={"wheel_type": "smooth"}, baseline_effects="rear_contact,stress_peak_shift")),

@@ -7,7 +7,7 @@ soil/wheel group of the data (one data set, one set of corrections):
 | name      | acts on                         | value              | bounds of the multiplier |
 |-----------|---------------------------------|--------------------|--------------------------|
 | c         | cohesion c [Pa]                 | c0 exp(u)          | 0.1 – 10 |
-| phi       | friction angle [rad]            | phi0 exp(u)        | 0.5 – 1.5 (phi < 80°) |
+| phi       | friction angle [rad]            | phi0 exp(u)        | 0.3 – 1.5 (phi < 80°; low values = a smooth rim sliding on the soil) |
 | k_soil    | k_c and k_phi together          | k0 exp(u)          | 0.05 – 20 |
 | n         | sinkage exponent                | n0 exp(u)          | 0.5 – 2 (n <= 2.5) |
 | k_shear   | k_x0, k_y0 (and slopes) [m]     | k0 exp(u)          | 0.2 – 5 |
@@ -69,7 +69,7 @@ def nuisance_parameters(groups, with_sinkage_offset=False) -> list[FitParameter]
     n_max = max(g.soil.n for g in groups)
     out = [
         FitParameter("c", None, math.log(0.1), math.log(10.0), 0.0, 0.0, "log"),
-        FitParameter("phi", None, math.log(0.5), min(math.log(1.5), math.log(math.radians(80.0) / phi_max)), 0.0, 0.0, "log"),
+        FitParameter("phi", None, math.log(0.3), min(math.log(1.5), math.log(math.radians(80.0) / phi_max)), 0.0, 0.0, "log"),
         FitParameter("k_soil", None, math.log(0.05), math.log(20.0), 0.0, 0.0, "log"),
         FitParameter("n", None, math.log(0.5), min(math.log(2.0), math.log(2.5 / n_max)), 0.0, 0.0, "log"),
         FitParameter("k_shear", None, math.log(0.2), math.log(5.0), 0.0, 0.0, "log"),

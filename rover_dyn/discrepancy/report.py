@@ -143,8 +143,10 @@ def plots(internals: dict, folder: Path) -> None:
     plt.close(fig)
 
 
-def write_reports(result: dict, internals: dict | None, out_dir) -> Path:
-    """Write the report files into ``out_dir`` atomically (temp dir + rename)."""
+def write_atomically(out_dir, write) -> Path:
+    """Call ``write(tmp_dir)`` on a fresh temporary directory next to ``out_dir``, then
+    rename it to ``out_dir`` (replacing an existing one only once the new one is complete).
+    On any error the temporary directory is removed and ``out_dir`` is left untouched."""
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
         raise RoverDynError(f"--out {out}: exists and is not a directory")
@@ -152,10 +154,7 @@ def write_reports(result: dict, internals: dict | None, out_dir) -> Path:
     parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.tmp-", dir=parent))
     try:
-        (tmp / "report.json").write_text(json.dumps(result, indent=2, allow_nan=False))
-        (tmp / "report.md").write_text(markdown(result))
-        if internals is not None:
-            plots(internals, tmp)
+        write(tmp)
         if out.exists():
             old = parent / f".{out.name}.old-{os.getpid()}"
             out.rename(old)
@@ -167,3 +166,13 @@ def write_reports(result: dict, internals: dict | None, out_dir) -> Path:
         shutil.rmtree(tmp, ignore_errors=True)
         raise
     return out
+
+
+def write_reports(result: dict, internals: dict | None, out_dir) -> Path:
+    """Write the report files into ``out_dir`` atomically (temp dir + rename)."""
+    def write(tmp):
+        (tmp / "report.json").write_text(json.dumps(result, indent=2, allow_nan=False))
+        (tmp / "report.md").write_text(markdown(result))
+        if internals is not None:
+            plots(internals, tmp)
+    return write_atomically(out_dir, write)
