@@ -252,3 +252,42 @@ def test_vehicle_speed_from_one_spin_rate(model, geom):
     omega_yaw = V / turn.radius
     assert omega_yaw * r_r < v_wheel < omega_yaw * r_f
     assert 0.5 * omega_yaw * (r_f + r_r) == pytest.approx(v_wheel, rel=1e-12)
+
+
+@pytest.mark.parametrize("l_f", [0.4, 0.2])
+def test_dynamic_linear_model_settles_on_eq1(geom, l_f):
+    """At speed, the dynamic linear single track must settle on the steady state of eq. (1)
+    (classical form) with K_s of eq. (2): ρ = L (1 + K_s v²)/δ. Rearward CoM (L_f = 0.4)
+    understeers, forward CoM oversteers; at v = 4.5 m/s (drive limit lifted) K_s v² is
+    ±10 %, checked to 0.2 % (small-angle error of δ = 1°: 1e-4; cos δ factors: 2e-4)."""
+    g = geom.replace(front_axle_to_com=l_f, com_to_rear_axle=0.6 - l_f, wheel_speed_limit=math.inf)
+    bm = bic.bicycle_model(g, "jfr2007")
+    d = math.radians(1.0)
+    omega = 50.0
+    tr = bic.simulate_linear(bm, d, 0.0, omega, 3.0, 0.01)
+    st = tr.t > 2.0
+    V = float(np.mean(np.hypot(tr.u[st], tr.v[st])))
+    rho = float(np.mean(np.hypot(tr.u[st], tr.v[st]) / tr.yaw_rate[st]))
+    k = bm.stability_factor
+    assert abs(k) * V * V > 0.05                                   # the speed effect is there
+    assert (k > 0) == (l_f > 0.3)
+    ss = bm.steady_state(V, d, 0.0)
+    assert rho == pytest.approx(ss.radius, rel=2e-3)
+    assert rho == pytest.approx(0.6 * (1 + k * V * V) / d, rel=2e-3)
+    beta = float(np.mean(np.arctan2(tr.v[st], tr.u[st])))
+    assert beta == pytest.approx(ss.body_slip, abs=2e-3 * d + 1e-5)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(m=st.floats(1.0, 5e3), l_f=st.floats(0.05, 3.0), l_r=st.floats(0.05, 3.0),
+       c_f=st.floats(10.0, 1e5), c_r=st.floats(10.0, 1e5))
+def test_stability_factor_properties(m, l_f, l_r, c_f, c_r):
+    k = bic.stability_factor(m, l_f, l_r, c_f, c_r)
+    # turning the vehicle round (front <-> rear) flips the character
+    assert bic.stability_factor(m, l_r, l_f, c_r, c_f) == pytest.approx(-k, rel=1e-9, abs=1e-15)
+    # understeer exactly when the front saturates first: l_f C_f < l_r C_r
+    if abs(l_f * c_f - l_r * c_r) > 1e-9 * (l_f * c_f + l_r * c_r):
+        assert (k > 0) == (l_f * c_f < l_r * c_r)
