@@ -17,10 +17,15 @@ Two measurements per size and solver:
 * ``what=refresh``: the default integrator's operator refresh (S = (I − dt A_v)⁻¹, done every
   few steps; inside the step's ``integration`` stage) and its parts;
 * ``what=fd``: the forward dynamics alone at a state on the ground with the soil wrenches in
-  ``fext``: ``pin.aba`` against ``dynamics.dense_solve``, and the dense solve's parts
-  (CRBA, non-linear effects, Jᵀ f, Cholesky).
+  ``fext``: ``pin.aba`` against ``dynamics.dense_solve`` (the baseline of the step) and its
+  parts (CRBA, non-linear effects, Jᵀ f, Cholesky), and against ``dense_lean``, the leanest
+  dense solve Pinocchio allows (CRBA, one RNEA with fext for C − Jᵀ f, Cholesky without
+  input checks): the O(n) against O(n³) comparison without the baseline's Python loop.
 
-Growth exponent p: least-squares slope of log(cost) against log(wheels) over all sizes.
+Growth exponent p: least-squares slope of log(cost) against log(wheels) over all sizes, of
+the median (``exponent_*``) and of the fastest repeat (``exponent_*_best``, less sensitive to
+other processes on a shared machine); ``slope_top_*``: the local slope between the two
+largest sizes, where fixed per-step overheads no longer hide the growth.
 
 Standalone: ``python benchmarks/bench_scaling.py [--quick]``; normally ``rover-dyn bench scaling``.
 """
@@ -156,8 +161,18 @@ def fd_timings(urdf: Path, min_time: float, repeats: int) -> dict:
     a_aba = pin.aba(model, data, q, v, tau, fext).copy()
     a_dense = dense_solve(model, data, q, v, tau, fext)
     rel = float(np.abs(a_aba - a_dense).max() / max(np.abs(a_aba).max(), 1e-12))
+    zero = np.zeros(model.nv)
+
+    def dense_lean():  # the same dense solve with Jᵀf folded into one RNEA call, no input checks
+        H = pin.crba(model, data, q)
+        H = np.triu(H) + np.triu(H, 1).T
+        return cho_solve(cho_factor(H, check_finite=False), tau - pin.rnea(model, data, q, v, zero, fext),
+                         check_finite=False)
+
+    rel_lean = float(np.abs(a_aba - dense_lean()).max() / max(np.abs(a_aba).max(), 1e-12))
     t_aba = measure(lambda: pin.aba(model, data, q, v, tau, fext), min_time, repeats)
     t_dense = measure(lambda: dense_solve(model, data, q, v, tau, fext), min_time, repeats)
+    t_lean = measure(dense_lean, min_time, repeats)
     H = np.triu(pin.crba(model, data, q))
     H = H + np.triu(H, 1).T
     rhs = tau - pin.nonLinearEffects(model, data, q, v)
@@ -174,7 +189,8 @@ def fd_timings(urdf: Path, min_time: float, repeats: int) -> dict:
     parts = {"crba": lambda: pin.crba(model, data, q), "nle": lambda: pin.nonLinearEffects(model, data, q, v),
              "jtf": jtf, "cholesky": lambda: cho_solve(cho_factor(H), rhs)}
     part_us = {k: 1e6 * measure(fn, min_time / 2, repeats)["median_s"] for k, fn in parts.items()}
-    return {"aba": t_aba, "dense": t_dense, "dense_parts_us": part_us, "aba_vs_dense_rel_diff": rel,
+    return {"aba": t_aba, "dense": t_dense, "dense_lean": t_lean, "dense_parts_us": part_us,
+            "aba_vs_dense_rel_diff": rel, "aba_vs_dense_lean_rel_diff": rel_lean,
             "refresh_us": refresh_timings(system, q, min_time, repeats),
             "nv": model.nv, "njoints": model.njoints - 1, "depth": tree_depth(model)}
 
@@ -203,7 +219,7 @@ def refresh_timings(system, q, min_time: float, repeats: int) -> dict:
 def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEELS) -> dict:
     emit = emit or (lambda c: print(bench_line(c), flush=True))
     br = load_benchmark("bench_rollout")
-    steps, repeats = (150, 2) if quick else (1000, 3)
+    steps, repeats = (150, 2) if quick else (1000, 5)
     min_time = 0.02 if quick else 0.1
     tmp = None
     if workdir is None:
@@ -215,12 +231,15 @@ def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEEL
         for w in sizes:
             fd = fd_timings(paths[w], min_time, repeats)
             keys = {"wheels": w, "nv": fd["nv"], "depth": fd["depth"]}
-            for solver in ("aba", "dense"):
+            for solver in ("aba", "dense", "dense_lean"):
                 t = fd[solver]
-                metrics = {"us_per_call": 1e6 * t["median_s"], "spread_pct": spread_percent(t["samples_s"])}
+                metrics = {"us_per_call": 1e6 * t["median_s"], "us_per_call_best": 1e6 * t["min_s"],
+                           "spread_pct": spread_percent(t["samples_s"])}
                 if solver == "dense":
                     metrics.update({f"{k}_us": val for k, val in fd["dense_parts_us"].items()})
                     metrics["aba_rel_diff"] = fd["aba_vs_dense_rel_diff"]
+                if solver == "dense_lean":
+                    metrics["aba_rel_diff"] = fd["aba_vs_dense_lean_rel_diff"]
                 cases.append(_emit(emit, {"suite": "scaling", "keys": {"what": "fd", "solver": solver, **keys},
                                           "metrics": metrics, "extra": {"timing": t}}))
             if fd["refresh_us"]:
@@ -229,7 +248,8 @@ def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEEL
             raw = br.run_benchmark(steps=steps, repeats=repeats, models=(str(paths[w]),), verbose=False)
             for c in raw["cases"]:
                 spread = 100.0 * (c["spread_steps_per_s"][1] - c["spread_steps_per_s"][0]) / c["steps_per_s"]
-                metrics = {"us_per_step": c["us_per_step"], "steps_per_s": c["steps_per_s"], "rtf": c["rtf"],
+                metrics = {"us_per_step": c["us_per_step"], "us_per_step_best": 1e6 / c["spread_steps_per_s"][1],
+                           "steps_per_s": c["steps_per_s"], "rtf": c["rtf"],
                            "spread_pct": spread, **{f"{k}_us": val for k, val in c["stage_us"].items()}}
                 cases.append(_emit(emit, {"suite": "scaling", "keys": {"what": "step", "solver": c["solver"], **keys},
                                           "metrics": metrics, "extra": {"stage_us": c["stage_us"],
@@ -261,10 +281,15 @@ def summarize(cases: list[dict]) -> dict:
 
     out = {}
     for what, metric in (("step", "us_per_step"), ("fd", "us_per_call")):
-        for solver in ("aba", "dense"):
+        for solver in ("aba", "dense", "dense_lean"):
             x, y = series(what, solver, metric)
             if len(x) >= 2:
                 out[f"exponent_{what}_{solver}"] = fit_exponent(x, y)
+                # local slope between the two largest sizes: where O(n^3) shows, past fixed overheads
+                out[f"slope_top_{what}_{solver}"] = math.log(y[-1] / y[-2]) / math.log(x[-1] / x[-2])
+            xb, yb = series(what, solver, f"{metric}_best")
+            if len(xb) >= 2:  # the fastest repeat: less sensitive to other processes on a shared machine
+                out[f"exponent_{what}_{solver}_best"] = fit_exponent(xb, yb)
         xa, ya = series(what, "aba", metric)
         xd, yd = series(what, "dense", metric)
         ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
@@ -273,6 +298,11 @@ def summarize(cases: list[dict]) -> dict:
             out[f"{key}_min"] = min(ratios)
             out[f"{key}_at_max"] = ratios[-1]
             out[f"{key}_at_max_wheels"] = xa[-1]
+    xa, ya = series("fd", "aba", "us_per_call")
+    xl, yl = series("fd", "dense_lean", "us_per_call")
+    if xl and xl == xa:
+        out["fd_speedup_vs_lean_min"] = min(d / a for a, d in zip(ya, yl))
+        out["fd_speedup_vs_lean_at_max"] = yl[-1] / ya[-1]
     x, y = series("refresh", "semi_implicit", "total_us")
     if len(x) >= 2:
         out["exponent_refresh_total"] = fit_exponent(x, y)

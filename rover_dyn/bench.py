@@ -501,7 +501,7 @@ def write_plots(out: Path, results: dict) -> list[str]:
         x = np.arange(len(stage_sets))
         for st in stages:
             vals = np.array([d.get(st, 0.0) for _, d in stage_sets])
-            ax.bar(x, vals, bottom=bottom, label=st)
+            ax.bar(x, vals, bottom=bottom, label="aba (dense: CRBA + Cholesky)" if st == "aba" else st)
             bottom += vals
         ax.set_xticks(x, [lbl for lbl, _ in stage_sets], fontsize=7)
         ax.set_ylabel("time per step [us]")

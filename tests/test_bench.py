@@ -3,7 +3,9 @@ one greppable line per case, JSON with the environment header, a CSV per suite, 
 report, the plots. Nothing here asserts that the machine is fast."""
 from __future__ import annotations
 
+import contextlib
 import csv
+import io
 import json
 import math
 import re
@@ -18,11 +20,8 @@ LINE = re.compile(r"^BENCH (wheel|rollout|accuracy|scaling) (\S+=\S+ ?)+$")
 
 
 @pytest.fixture(scope="module")
-def quick_run(tmp_path_factory, capsys_module=None):
+def quick_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("bench")
-    import io
-    import contextlib
-
     buf = io.StringIO()
     t0 = time.perf_counter()
     with contextlib.redirect_stdout(buf):
