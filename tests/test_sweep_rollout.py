@@ -1,6 +1,7 @@
 """End to end with the real rollout (rover_dyn.rollout.simulate): short rollouts of
 rover4 through `rover-dyn sweep`, in-process and in worker processes, bit for bit; a
-diverging run recorded with the rollout's own error; every example spec valid."""
+diverging run (explicit rk4 beyond its stability limit) recorded with the rollout's own
+error; every example spec valid."""
 from __future__ import annotations
 
 import math
@@ -35,13 +36,14 @@ def test_quick_sweep_through_the_cli_in_processes_equals_in_process(tmp_path, mo
 
     conn = sqlite3.connect(tmp_path / "procs" / "sweep.sqlite")
     conn.row_factory = sqlite3.Row
-    rows = {(r["steer_deg"], r["dt"]): r for r in conn.execute("SELECT * FROM runs")}
+    rows = {(r["steer_deg"], r["integrator"]): r for r in conn.execute("SELECT * FROM runs")}
     assert len(rows) == 4
     for steer in (0, 20):
-        bad = rows[(steer, 0.1)]
+        bad = rows[(steer, "rk4")]
         assert bad["status"] == "failed" and bad["error_type"] == "DivergenceError"
-        assert "Suggested dt" in bad["error_message"] and bad["final_x_m"] is None
-    straight, turn = rows[(0, 0.001)], rows[(20, 0.001)]
+        assert "diverged" in bad["error_message"] and "dt" in bad["error_message"]
+        assert bad["final_x_m"] is None and "Traceback" in bad["traceback"]
+    straight, turn = rows[(0, "semi_implicit")], rows[(20, "semi_implicit")]
     assert straight["status"] == turn["status"] == "ok"
     assert 0.01 < straight["final_x_m"] < 0.09 * 0.4 * 1.0 * 1.01   # at most the rim speed x time
     assert abs(straight["final_yaw_deg"]) < 0.1 and straight["turning_radius_m"] == math.inf
@@ -51,3 +53,27 @@ def test_quick_sweep_through_the_cli_in_processes_equals_in_process(tmp_path, mo
         assert r["stuck"] == 0 and 0.0 < r["max_sinkage_m"] < 0.09 and r["energy_J"] > 0
     assert (tmp_path / "procs" / "results.csv").is_file()
     assert (tmp_path / "procs" / "plots" / "stuck_envelope.png").is_file()
+
+
+@pytest.mark.parametrize("changes,text", [
+    ({"integrator": "rk5"}, "rk5"),                 # Scenario's own validation
+    ({"dt": 0.5}, "dt"),                             # Scenario: dt in [1e-06, 0.1]
+    ({"urdf": "no_such_rover.urdf"}, "base.urdf"),
+    ({"settle_s": -1.0}, "settle_s"),
+], ids=["integrator", "dt", "urdf", "settle_s"])
+def test_bad_scenarios_fail_before_any_run(tmp_path, changes, text):
+    import yaml
+
+    from rover_dyn.errors import RoverDynError
+
+    spec = yaml.safe_load(QUICK.read_text())
+    spec["base"]["urdf"] = str(ROOT / "urdf" / "rover4.urdf")
+    spec["base"].update(changes)
+    for key in changes:
+        spec["grid"].pop(key, None)  # the base value is the one every run uses
+    path = tmp_path / "bad.yaml"
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    with pytest.raises(RoverDynError) as info:
+        run_sweep(path, tmp_path / "out", workers=0, progress=False, report=False)
+    assert text in str(info.value)
+    assert not (tmp_path / "out" / "sweep.sqlite").exists()

@@ -60,6 +60,9 @@ def test_one_row_per_run_spec_and_version_recorded(tmp_path):
                         ).fetchone() == (24, 24, 0, 23)
     meta = dict(conn.execute("SELECT key, value FROM meta"))
     assert meta["rover_dyn_version"] == "0.1.0"
+    from rover_dyn.sweep.runner import code_version
+    assert meta["code_version"] == code_version() and code_version().startswith("0.1.0+")
+    assert {r[0] for r in conn.execute("SELECT version FROM runs")} == {code_version()}
     assert load_spec(spec()).digest == meta["spec_sha256"]
     assert load_spec(yaml.safe_load(meta["spec"])).digest == meta["spec_sha256"]
     assert conn.execute("PRAGMA journal_mode").fetchone()[0] == "wal"
@@ -234,3 +237,12 @@ def test_a_local_worker_process_that_dies_is_replaced(tmp_path, monkeypatch, alw
         run_sweep(spec(), tmp_path / "clean", workers=0, progress=False, report=False)
         clean = [r[:4] + r[5:] for r in read_table(tmp_path / "clean")]  # all but the version
         assert [r[:4] + r[5:] for r in read_table(tmp_path / "out")] == clean
+
+
+def test_runs_by_different_code_are_flagged(tmp_path, capsys):
+    run_sweep(spec(), tmp_path, workers=0, progress=False, report=False)
+    conn = db(tmp_path)
+    conn.execute("UPDATE runs SET version = '0.1.0+000000000000' WHERE run_index < 3")
+    conn.commit()
+    run_sweep(spec(), tmp_path, workers=0, progress=False, report=True)
+    assert "WARNING: runs computed by different code" in capsys.readouterr().out

@@ -14,6 +14,8 @@ Re-running the same command resumes the sweep.
 """
 from __future__ import annotations
 
+import sys
+
 from .driver import SweepSummary, run_sweep
 from .spec import SweepSpec, load_spec
 from .store import SweepDirectoryError, SweepStore, read_table
@@ -46,15 +48,19 @@ def _run_cli(args) -> int:
 
     if args.workers is not None and args.workers < 0:
         raise ParameterError("--workers", args.workers, "an integer >= 0 (0: run in this process)")
-    summary = run_sweep(args.spec, args.out, workers=args.workers, scheduler=args.scheduler,
-                        retry_failed=args.retry_failed, progress=not args.no_progress)
+    try:
+        summary = run_sweep(args.spec, args.out, workers=args.workers, scheduler=args.scheduler,
+                            retry_failed=args.retry_failed, progress=not args.no_progress)
+    except KeyboardInterrupt:
+        print(f"rover-dyn sweep: interrupted; the runs recorded in {args.out} are kept: "
+              "re-run the same command to resume", file=sys.stderr)
+        return 130
     return 0 if summary.ran + summary.skipped == summary.n_runs else 1
 
 
 def main(argv=None) -> int:
     """``python -m rover_dyn.sweep SPEC --out DIR ...``: the sweep command on its own."""
     import argparse
-    import sys
 
     from ..errors import RoverDynError
 

@@ -40,6 +40,7 @@ class SweepSummary:
 def prepare(spec: SweepSpec) -> None:
     """Checks that need the runner: it imports, and with the default runner every run's
     Scenario builds (so that a bad scenario fails before any run starts)."""
+    spec.check()  # again: a SweepSpec built in Python has not been through from_dict
     resolve_runner(spec.runner)
     if spec.runner == DEFAULT_RUNNER:
         from .runner import build_scenario
@@ -80,7 +81,10 @@ def run_sweep(spec, out_dir, workers: int | None = None, scheduler: str | None =
         else:
             n = engines.default_workers() if workers is None else workers
             engine = f"local, {n} worker process{'es' if n != 1 else ''}" if n else "in-process"
-            results = engines.run_local(pending, spec.runner, spec.runner_options, n)
+            preload = [spec.runner.partition(":")[0]]
+            if spec.runner == DEFAULT_RUNNER:
+                preload += ["rover_dyn.rollout", "rover_dyn.vehicle", "rover_dyn.sweep.metrics"]
+            results = engines.run_local(pending, spec.runner, spec.runner_options, n, preload)
         ran = failed_now = 0
         bar = _progress_bar(spec, len(runs), len(done), enabled=progress)
         try:

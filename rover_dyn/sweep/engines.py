@@ -42,15 +42,17 @@ def _crash_record(run_index: int, message: str) -> dict:
             "error_message": message, "worker": None}
 
 
-def run_local(runs, runner: str, options: dict, workers: int):
-    """Yield the result record of each of ``runs`` ((index, base, params) triples)."""
+def run_local(runs, runner: str, options: dict, workers: int, preload=()):
+    """Yield the result record of each of ``runs`` ((index, base, params) triples).
+    ``preload``: modules the fork server imports once, so that each worker process
+    starts with them loaded (e.g. the rollout and its compiled kernels)."""
     runs = list(runs)
     if workers == 0:
         for index, base, params in runs:
             yield execute(runner, options, index, base, params)
         return
     ctx = multiprocessing.get_context("forkserver")
-    ctx.set_forkserver_preload(["rover_dyn.sweep.runner"])
+    ctx.set_forkserver_preload(["rover_dyn.sweep.runner", *preload])
     pending = list(reversed(runs))   # pop() from the end keeps index order
     crashes: dict[int, int] = {}
     while pending:
@@ -148,6 +150,10 @@ def run_dask(runs, runner: str, options: dict, scheduler: str, tag: str):
             except KilledWorker as exc:
                 record = {"run_index": index, "status": "failed", "error_type": "KilledWorker",
                           "error_message": str(exc), "worker": None}
+            except Exception as exc:  # the cluster, not the run: stop; a re-run resumes
+                raise RoverDynError(f"lost run {index} on the Dask cluster at {scheduler} "
+                                    f"({type(exc).__name__}: {exc}); the runs recorded so far are "
+                                    f"kept: re-run the same command to resume") from exc
             fut.release()
             yield record
     finally:

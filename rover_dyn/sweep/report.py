@@ -18,6 +18,10 @@ def summary_table(store, spec) -> str:
     ok = [r for r in rows if r["status"] == "ok"]
     lines = [f"sweep {spec.name!r}: {len(rows)}/{spec.n_runs} runs recorded, "
              f"{len(ok)} ok, {len(rows) - len(ok)} failed"]
+    versions = Counter(r["version"] for r in rows)
+    if len(versions) > 1:
+        lines.append("  WARNING: runs computed by different code: "
+                     + ", ".join(f"{v} ({n} runs)" for v, n in versions.most_common()))
     errors = Counter(r["error_type"] for r in rows if r["status"] != "ok")
     for name, count in errors.most_common():
         lines.append(f"  failed with {name}: {count}")

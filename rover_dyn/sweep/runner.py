@@ -166,6 +166,25 @@ def synthetic_run(base: dict, params: dict, sleep_s: float = 0.0, max_dt: float 
     }
 
 
+@functools.lru_cache(maxsize=1)
+def code_version() -> str:
+    """``<rover_dyn version>+<12 hex>``: the package version and a SHA-256 of the source of
+    every module of rover_dyn as this process finds it (hashed once, at its first run).
+    Recorded with every run, so that runs computed by different code (an edit during a
+    sweep, a cluster node with another checkout) are visible in the table."""
+    import hashlib
+    from pathlib import Path
+
+    from .. import __version__
+
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode())
+        digest.update(path.read_bytes())
+    return f"{__version__}+{digest.hexdigest()[:12]}"
+
+
 def _worker_name() -> str:
     if "distributed" in sys.modules:
         try:
@@ -180,12 +199,11 @@ def execute(runner_path: str, runner_options: dict, run_index: int, base: dict, 
     """Run one run with the named runner and return its result record; never raises.
 
     The record: ``run_index``, ``status`` ('ok' or 'failed'), ``metrics`` (a dict) or
-    ``error_type``, ``error_message`` and ``traceback``, ``wall_s``, ``worker``, ``version``.
+    ``error_type``, ``error_message`` and ``traceback``, ``wall_s``, ``worker``, ``version``
+    (:func:`code_version`).
     """
-    from .. import __version__
-
     start = time.perf_counter()
-    record = {"run_index": run_index, "worker": _worker_name(), "version": __version__}
+    record = {"run_index": run_index, "worker": _worker_name(), "version": code_version()}
     try:
         runner = resolve_runner(runner_path)
         metrics = runner(base, params, **runner_options)

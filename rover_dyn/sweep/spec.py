@@ -272,6 +272,9 @@ class SweepSpec:
         if both:
             name = sorted(both)[0]
             raise SpecError(f"random.{name}", random_entries[name], f"a parameter not already on the grid (grid.{name})")
+        varied = set(grid_entries) | set(random_entries)
+        if {"soil.phi", "soil.phi_deg"} <= varied:
+            raise SpecError("soil.phi_deg", "with soil.phi", "one of soil.phi [rad] or soil.phi_deg [deg]")
         grid = tuple(GridParameter.parse(n, e) for n, e in grid_entries.items())
         random = tuple(RandomParameter.parse(n, e) for n, e in random_entries.items())
         if samples is None:
@@ -376,8 +379,10 @@ class SweepSpec:
                         raise SpecError(where(name), value, "> 0 [s]")
             if _is_number(inputs.get("dt")) and _is_number(inputs.get("duration_s")) and inputs["dt"] > inputs["duration_s"]:
                 raise SpecError(where("dt"), inputs["dt"], f"<= duration_s = {inputs['duration_s']} [s]")
-            if "steer_deg" in inputs and not (_is_number(inputs["steer_deg"]) and abs(inputs["steer_deg"]) < 90):
-                raise SpecError(where("steer_deg"), inputs["steer_deg"], "-90 < steer_deg < 90 [deg]")
+            steer = inputs.get("steer_deg", 0.0)
+            for angle in (steer if isinstance(steer, (list, tuple)) else [steer]):
+                if not (_is_number(angle) and abs(angle) < 90):
+                    raise SpecError(where("steer_deg"), steer, "-90 < steer_deg < 90 [deg] (or one such per steer joint)")
             if "slope_deg" in inputs and not (_is_number(inputs["slope_deg"]) and abs(inputs["slope_deg"]) < 90):
                 raise SpecError(where("slope_deg"), inputs["slope_deg"], "-90 < slope_deg < 90 [deg]")
             if "wheel_speed_rad_s" in inputs and not _is_number(inputs["wheel_speed_rad_s"]):

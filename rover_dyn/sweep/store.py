@@ -7,7 +7,9 @@
 * ``runs``: one row per *finished* run (``status`` 'ok' or 'failed'), keyed by
   ``run_index``, with a column per varied parameter and per metric (named exactly as in
   the spec), the error type, message and traceback of a failed run, its wall time, the
-  worker that ran it, the time it finished and the rover_dyn version that ran it.
+  worker that ran it, the time it finished and the version of the code that ran it
+  (``<package version>+<hash of the rover_dyn sources>``, see
+  :func:`rover_dyn.sweep.runner.code_version`).
 
 A run is written in its own transaction the moment its result reaches the coordinator
 (journal in WAL mode, ``synchronous=FULL``): a crash or SIGKILL loses at most the runs
@@ -110,6 +112,7 @@ class SweepStore:
                     "spec_sha256": spec.digest,
                     "n_runs": str(spec.n_runs),
                     "rover_dyn_version": package_version(),
+                    "code_version": _code_version(),
                     "git_commit": git_commit(),
                     "created_at": _now(),
                 }
@@ -161,7 +164,7 @@ class SweepStore:
             "wall_s": result.get("wall_s"),
             "worker": result.get("worker"),
             "finished_at": _now(),
-            "version": result.get("version") or package_version(),
+            "version": result.get("version") or package_version(),   # of the code that ran it
         }
         row.update({p: _sql_value(params.get(p)) for p in self.parameters})
         row.update({m: _sql_value(metrics.get(m)) for m in self.metrics})
@@ -207,6 +210,11 @@ class SweepStore:
             os.fsync(fh.fileno())
         tmp.replace(path)
         return path
+
+
+def _code_version() -> str:
+    from .runner import code_version
+    return code_version()
 
 
 def _sql_value(x):

@@ -1,0 +1,206 @@
+"""Sweep benchmark: runs/minute of a sweep of real rollouts, local worker processes
+against a Dask cluster of the same size, and the parallel efficiency, all measured in
+the same process on the same spec.
+
+Method: one spec of ``n`` rollouts of rover4 (``duration_s`` each; steering x slope grid,
+soil c and phi drawn at random) runs from scratch
+
+* ``local-1``: one local worker process: the baseline;
+* ``local-N``: N local worker processes (default 2);
+* ``dask-N``: a ``dask scheduler`` and N ``dask worker`` processes (one thread each)
+  started here on 127.0.0.1, already running when the timer starts (as on a cluster);
+
+each wall time includes everything the user waits for (worker start-up, rollouts, one
+SQLite transaction per run), not the end report. Before timing, a 2-run sweep warms the
+caches (numba's on-disk cache, the OS page cache) and starts the fork server the local
+worker processes are forked from (a CLI call pays that once, about 1-3 s). With ``repeats`` > 1 the median is
+reported. Parallel efficiency = rate(N) / (N rate(local-1)). The tables of every case
+are compared: they must be identical (bit for bit). One greppable line per case:
+
+    bench-sweep case=local-2 workers=2 runs=200 wall_s=... runs_per_min=... efficiency=... identical=True
+
+Usage: ``python benchmarks/bench_sweep.py`` (200 runs of 5 s: about 10 minutes on two
+cores) or ``python benchmarks/bench_sweep.py --quick`` (10 runs of 1 s); results as JSON
+in ``--out`` (default ``out/bench_sweep.json``), headed by versions and CPU.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import signal
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def make_spec(n: int, duration_s: float, dt: float, integrator: str) -> dict:
+    """About ``n`` runs: 5 steering angles x 4 slopes x ceil(n / 20) soil draws, cut to n
+    by the number of draws (n a multiple of 20 gives exactly n)."""
+    steer = [0.0, 7.5, 15.0, 22.5, 30.0]
+    slope = [0.0, 5.0, 10.0, 15.0]
+    per_point = len(steer) * len(slope)
+    if n < per_point:  # quick mode: fewer grid points
+        steer, slope = steer[: max(1, min(len(steer), n))], [0.0]
+        per_point = len(steer)
+    samples = max(1, round(n / per_point))
+    return {
+        "name": f"bench-{n}",
+        "seed": 42,
+        "base": {"urdf": str(REPO / "urdf" / "rover4.urdf"), "soil": "jfr2007", "duration_s": duration_s,
+                 "dt": dt, "integrator": integrator, "settle_s": 0.5, "wheel_speed_rad_s": 0.4},
+        "grid": {"steer_deg": steer, "slope_deg": slope},
+        "random": {"samples": samples,
+                   "soil.c": {"dist": "uniform", "low": 400.0, "high": 1200.0},
+                   "soil.phi_deg": {"dist": "normal", "mean": 37.2, "std": 2.0, "low": 30.0, "high": 45.0}},
+        "metrics": ["final_x_m", "final_y_m", "final_yaw_deg", "turning_radius_m", "mean_slip",
+                    "max_sinkage_m", "stuck", "energy_J"],
+    }
+
+
+class LocalDaskCluster:
+    """``dask scheduler`` + ``n`` ``dask worker`` processes (1 thread each) on 127.0.0.1."""
+
+    def __init__(self, workdir: Path, n: int):
+        from distributed import Client
+
+        dask = str(Path(sys.executable).with_name("dask"))
+        workdir.mkdir(parents=True, exist_ok=True)
+        self.procs = []
+        sched_file = workdir / "scheduler.json"
+        self._spawn([dask, "scheduler", "--host", "127.0.0.1", "--port", "0", "--no-dashboard",
+                     "--scheduler-file", str(sched_file)], workdir / "scheduler.log")
+        deadline = time.monotonic() + 60
+        while not sched_file.exists():
+            if time.monotonic() > deadline or self.procs[0].poll() is not None:
+                raise RuntimeError("dask scheduler did not start: see " + str(workdir / "scheduler.log"))
+            time.sleep(0.1)
+        time.sleep(0.2)
+        self.address = json.loads(sched_file.read_text())["address"]
+        for i in range(n):
+            self._spawn([dask, "worker", "--scheduler-file", str(sched_file), "--host", "127.0.0.1",
+                         "--nworkers", "1", "--nthreads", "1", "--no-dashboard", "--name", f"w{i}",
+                         "--local-directory", str(workdir / f"w{i}")], workdir / f"w{i}.log")
+        with Client(self.address, timeout="30s") as client:
+            client.wait_for_workers(n, timeout=120)
+
+    def _spawn(self, cmd, log):
+        self.procs.append(subprocess.Popen(cmd, stdout=open(log, "wb"), stderr=subprocess.STDOUT,
+                                           start_new_session=True))
+
+    def close(self):
+        for p in reversed(self.procs):
+            if p.poll() is None:
+                os.killpg(p.pid, signal.SIGTERM)
+        for p in self.procs:
+            try:
+                p.wait(timeout=20)
+            except subprocess.TimeoutExpired:
+                os.killpg(p.pid, signal.SIGKILL)
+
+
+def _versions() -> dict:
+    import dask
+    import numpy
+    import pinocchio
+
+    import rover_dyn
+
+    cpu = ""
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    return {"rover_dyn": rover_dyn.__version__, "python": platform.python_version(), "numpy": numpy.__version__,
+            "pinocchio": pinocchio.__version__, "dask": dask.__version__, "cpu": cpu or platform.processor(),
+            "cores_available": len(os.sched_getaffinity(0)), "platform": platform.platform()}
+
+
+def run_benchmark(n: int = 200, duration_s: float = 5.0, dt: float = 0.01, integrator: str = "implicit",
+                  workers: int = 2, repeats: int = 1, out=None, echo=print) -> dict:
+    from rover_dyn.sweep import read_table, run_sweep
+
+    spec = make_spec(n, duration_s, dt, integrator)
+    results = {"versions": _versions(),
+               "config": {"n": n, "duration_s": duration_s, "dt": dt, "integrator": integrator,
+                          "workers": workers, "repeats": repeats},
+               "cases": []}
+    with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
+        tmp = Path(tmp)
+        warm = make_spec(2, min(duration_s, 1.0), dt, integrator)
+        # starts the fork server (it imports the rollout once; each sweep forks from it)
+        run_sweep(warm, tmp / "warm", workers=1, progress=False, report=False)
+        cluster = LocalDaskCluster(tmp / "cluster", workers) if workers else None
+        try:
+            if cluster:  # warm the dask workers' caches too (they are long-lived on a cluster)
+                run_sweep(warm, tmp / "warm-dask", scheduler=cluster.address, progress=False, report=False)
+            cases = [("local-1", {"workers": 1}), (f"local-{workers}", {"workers": workers})]
+            if cluster:
+                cases.append((f"dask-{workers}", {"scheduler": cluster.address}))
+            tables = {}
+            for name, kwargs in cases:
+                walls = []
+                for r in range(repeats):
+                    d = tmp / f"{name}-{r}"
+                    t0 = time.perf_counter()
+                    summary = run_sweep(spec, d, progress=False, report=False, **kwargs)
+                    walls.append(time.perf_counter() - t0)
+                    tables.setdefault(name, read_table(d))
+                wall = statistics.median(walls)
+                case = {"case": name, "workers": kwargs.get("workers", workers), "runs": summary.n_runs,
+                        "failed": summary.failed, "wall_s": wall, "walls_s": walls,
+                        "runs_per_min": 60.0 * summary.n_runs / wall}
+                results["cases"].append(case)
+        finally:
+            if cluster:
+                cluster.close()
+    base = results["cases"][0]
+    reference = tables["local-1"]
+    for case in results["cases"]:
+        case["speedup"] = case["runs_per_min"] / base["runs_per_min"]
+        case["efficiency"] = case["speedup"] / case["workers"]
+        case["identical"] = tables[case["case"]] == reference
+        case["rows_differing"] = sum(a != b for a, b in zip(tables[case["case"]], reference))
+        case["code_versions"] = sorted({row[4] for row in tables[case["case"]]})  # the version column
+        echo(f"bench-sweep case={case['case']} workers={case['workers']} runs={case['runs']} "
+             f"failed={case['failed']} wall_s={case['wall_s']:.2f} runs_per_min={case['runs_per_min']:.1f} "
+             f"speedup={case['speedup']:.2f} efficiency={case['efficiency']:.2f} identical={case['identical']}"
+             + ("" if case["identical"] else f" rows_differing={case['rows_differing']} code={case['code_versions']}"))
+    if out:
+        out = Path(out)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp_out = out.with_name(out.name + ".tmp")
+        tmp_out.write_text(json.dumps(results, indent=2))
+        tmp_out.replace(out)
+        echo(f"bench-sweep results: {out}")
+    return results
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n", type=int, default=200, help="runs in the sweep (default 200)")
+    ap.add_argument("--duration-s", type=float, default=5.0, help="simulated time per rollout [s]")
+    ap.add_argument("--dt", type=float, default=0.01, help="time step [s] (default 0.01)")
+    ap.add_argument("--integrator", default="implicit", help="rollout integrator (default implicit)")
+    ap.add_argument("--workers", type=int, default=2, help="workers of the parallel cases (default 2)")
+    ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--quick", action="store_true", help="10 runs of 1 s, 1 repeat")
+    ap.add_argument("--out", default=str(REPO / "out" / "bench_sweep.json"))
+    args = ap.parse_args(argv)
+    if args.quick:
+        args.n, args.duration_s = 10, 1.0
+    run_benchmark(args.n, args.duration_s, args.dt, args.integrator, args.workers, args.repeats, args.out)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
