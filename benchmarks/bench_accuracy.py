@@ -83,6 +83,7 @@ def run(quick: bool = False, emit=None) -> dict:
 
     def case(kind, integrator, dt, pose, wall, walls, err):
         metrics = {"rtf": sim_time / wall if wall and math.isfinite(wall) else float("nan"),
+                   "rtf_best": sim_time / min(walls) if walls else float("nan"),
                    "wall_s": wall, "steps_per_s": (sim_time / dt) / wall if wall and math.isfinite(wall) else float("nan")}
         if pose is not None:
             metrics["end_pose_err_m"] = float(math.hypot(*(pose[:2] - ref_pose[:2])))
@@ -127,6 +128,7 @@ def run(quick: bool = False, emit=None) -> dict:
               f"rtf = simulated time / wall time of the integration (median of {repeats}).")
     return {"cases": cases, "method": method, "notes": notes, "tolerance_m": TOLERANCE_M,
             "large_step_best_rtf": best["metrics"]["rtf"] if best else None,
+            "large_step_best_rtf_fastest_repeat": best["metrics"]["rtf_best"] if best else None,
             "large_step_best": None if best is None else {**best["keys"], **best["metrics"]},
             "duration_s": duration, "settle_s": settle}
 

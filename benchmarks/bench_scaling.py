@@ -293,11 +293,17 @@ def summarize(cases: list[dict]) -> dict:
         xa, ya = series(what, "aba", metric)
         xd, yd = series(what, "dense", metric)
         ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
+        key = "speedup" if what == "step" else "fd_speedup"
         if ratios:
-            key = "speedup" if what == "step" else "fd_speedup"
             out[f"{key}_min"] = min(ratios)
             out[f"{key}_at_max"] = ratios[-1]
             out[f"{key}_at_max_wheels"] = xa[-1]
+        xa, ya = series(what, "aba", f"{metric}_best")
+        xd, yd = series(what, "dense", f"{metric}_best")
+        ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
+        if ratios:
+            out[f"{key}_min_best"] = min(ratios)
+            out[f"{key}_at_max_best"] = ratios[-1]
     xa, ya = series("fd", "aba", "us_per_call")
     xl, yl = series("fd", "dense_lean", "us_per_call")
     if xl and xl == xa:

@@ -334,14 +334,17 @@ RUNNERS = {"wheel": run_wheel, "rollout": run_rollout, "scaling": run_scaling}
 # Targets
 # --------------------------------------------------------------------------------------
 
-def _verdict(key, measured):
+def _verdict(key, measured, best=None):
+    """Verdict on the median (``measured``); ``best``: the same figure from the fastest repeat
+    (what the code can do when no other process competes for the core), shown beside it."""
     op, value, unit, desc = TARGETS[key]
     if measured is None or (isinstance(measured, float) and not math.isfinite(measured)):
         met = None
     else:
         met = measured >= value if op == ">=" else measured <= value
+    met_best = None if best is None else (best >= value if op == ">=" else best <= value)
     return {"target": key, "description": desc, "op": op, "value": value, "unit": unit,
-            "measured": measured, "met": met}
+            "measured": measured, "met": met, "best_repeat": best, "met_best_repeat": met_best}
 
 
 def check_targets(results: dict) -> list[dict]:
@@ -350,25 +353,29 @@ def check_targets(results: dict) -> list[dict]:
     w = results.get("wheel")
     if w:
         numba_cases = [c for c in w["cases"] if c["keys"]["impl"] == "numba"]
-        big = [c["metrics"]["evals_per_s"] for c in numba_cases if c["keys"]["batch"] >= 64]
-        four = [c["metrics"]["us_per_call"] for c in numba_cases if c["keys"]["batch"] == 4]
+        big = [c["metrics"] for c in numba_cases if c["keys"]["batch"] >= 64]
+        four = [c["metrics"] for c in numba_cases if c["keys"]["batch"] == 4]
         errs = [c["metrics"]["err"] for c in numba_cases]
-        out.append(_verdict("wheel_evals_per_s", min(big) if big else None))
-        out.append(_verdict("wheel_us_per_4", four[0] if four else None))
+        out.append(_verdict("wheel_evals_per_s", min(m["evals_per_s"] for m in big) if big else None,
+                            min(m["evals_per_s_best"] for m in big) if big else None))
+        out.append(_verdict("wheel_us_per_4", four[0]["us_per_call"] if four else None,
+                            four[0]["us_per_call_best"] if four else None))
         out.append(_verdict("wheel_err", max(errs) if errs else None))
     r = results.get("rollout")
     if r:
         rv = [c for c in r["speed"]["cases"] if c["keys"]["model"] == "rover4" and c["keys"]["solver"] == "aba"]
         if rv:
-            out.append(_verdict("rollout_steps_per_s", rv[0]["metrics"]["steps_per_s"]))
-            out.append(_verdict("rollout_rtf", rv[0]["metrics"]["rtf"]))
-        out.append(_verdict("large_step_rtf", r["accuracy"].get("large_step_best_rtf")))
+            best = rv[0]["extra"]["spread_steps_per_s"][1]
+            out.append(_verdict("rollout_steps_per_s", rv[0]["metrics"]["steps_per_s"], best))
+            out.append(_verdict("rollout_rtf", rv[0]["metrics"]["rtf"], best * r["speed"]["dt"]))
+        out.append(_verdict("large_step_rtf", r["accuracy"].get("large_step_best_rtf"),
+                            r["accuracy"].get("large_step_best_rtf_fastest_repeat")))
     s = results.get("scaling")
     if s:
         sp = s["summary"]
-        out.append(_verdict("aba_speedup_min", sp.get("speedup_min")))
-        out.append(_verdict("aba_speedup_32", sp.get("speedup_at_max")))
-        out.append(_verdict("aba_exponent", sp.get("exponent_step_aba")))
+        out.append(_verdict("aba_speedup_min", sp.get("speedup_min"), sp.get("speedup_min_best")))
+        out.append(_verdict("aba_speedup_32", sp.get("speedup_at_max"), sp.get("speedup_at_max_best")))
+        out.append(_verdict("aba_exponent", sp.get("exponent_step_aba"), sp.get("exponent_step_aba_best")))
     return out
 
 
@@ -447,17 +454,20 @@ def write_report(path: Path, results: dict) -> None:
              "Timing: warm-up, then repeats; median reported, spread = (max - min) / median.", ""]
     verdicts = results.get("targets", [])
     if verdicts:
-        lines += ["## Targets", "", "| target | measured | goal | met |", "|---|---|---|---|"]
+        yes = lambda m: "n/a" if m is None else ("yes" if m else "**no**")  # noqa: E731
+        num = lambda x: "n/a" if x is None else _fmt(float(x))  # noqa: E731
+        lines += ["## Targets", "", "Verdict on the median; the fastest repeat beside it shows what the code does "
+                  "when nothing else competes for the core.", "",
+                  "| target | measured (median) | goal | met | fastest repeat | met |", "|---|---|---|---|---|---|"]
         for t in verdicts:
-            met = "n/a" if t["met"] is None else ("yes" if t["met"] else "**no**")
-            meas = "n/a" if t["measured"] is None else _fmt(float(t["measured"]))
-            lines.append(f"| {t['description']} | {meas} {t['unit']} | {t['op']} {_fmt(float(t['value']))} | {met} |")
+            lines.append(f"| {t['description']} | {num(t['measured'])} {t['unit']} | {t['op']} {_fmt(float(t['value']))} "
+                         f"| {yes(t['met'])} | {num(t.get('best_repeat'))} | {yes(t.get('met_best_repeat'))} |")
         lines.append("")
     if "wheel" in results:
         w = results["wheel"]
         lines += ["## wheel: contact-law evaluations/s and force error", "", w["method"], "",
-                  _md_table(w["cases"], ["evals_per_s", "us_per_call", "spread_pct", "err", "err_median",
-                                         "speedup_vs_numpy"])]
+                  _md_table(w["cases"], ["evals_per_s", "us_per_call", "spread_pct", "evals_per_s_best",
+                                         "us_per_call_best", "err", "err_median", "speedup_vs_numpy"])]
     if "rollout" in results:
         r = results["rollout"]
         lines += ["## rollout: steps/s, real-time factor, stage split (dt = 1 ms)", "", r["speed"]["method"], "",
@@ -574,8 +584,10 @@ def run_suites(suites, quick: bool = False, out=None, verbose: bool = True, comm
     if verbose:
         for t in results["targets"]:
             met = "n/a" if t["met"] is None else ("met" if t["met"] else "MISSED")
+            best = t.get("best_repeat")
             print(f"BENCH target name={t['target']} measured={_fmt(t['measured']) if t['measured'] is not None else 'nan'} "
-                  f"goal={t['op']}{_fmt(float(t['value']))} verdict={met}", flush=True)
+                  f"goal={t['op']}{_fmt(float(t['value']))} verdict={met} "
+                  f"best_repeat={_fmt(best) if best is not None else 'nan'}", flush=True)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
