@@ -1286,13 +1286,17 @@ def run(args) -> int:
     terrain = args.terrain if args.terrain else "meta"
     if args.html:
         t0 = time.perf_counter()
+        _require_meshcat()
+        _require_pin_visualizer()
+        t1 = time.perf_counter()
         out = write_html(traj, args.html, urdf=args.urdf, terrain=terrain, compare=compare, fps=args.fps)
+        t2 = time.perf_counter()
         n_frames = len(keyframe_indices(traj.t, args.fps)[0])
-        took = time.perf_counter() - t0
         rollout = traj.meta.get("wall_s") if isinstance(traj.meta, dict) else None
         versus = f"; the rollout stepped for {rollout:.2f} s" if isinstance(rollout, (int, float)) else ""
         print(f"wrote {out} ({out.stat().st_size / 1e6:.1f} MB, {n_frames} keyframes at "
-              f"{args.fps:g} fps, {took:.2f} s{versus})")
+              f"{args.fps:g} fps) in {t2 - t1:.2f} s (+{t1 - t0:.2f} s importing meshcat and "
+              f"Pinocchio's visualiser){versus}")
         return 0
     live = LiveView(traj, args.urdf, terrain=terrain, port=args.port, compare=compare)
     try:
