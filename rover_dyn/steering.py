@@ -574,12 +574,14 @@ def _floats(text, name):
 def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0), soils=("jfr2007",), slopes_deg=(0.0,),
                  steer_pattern: str = "front", duration_s: float = 5.0, urdf="urdf/rover4.urdf", dt: float = 1e-3,
                  integrator: str = "semi_implicit", threshold_pct: float = 10.0, settle_s: float = 0.5,
-                 commands: str = "equal", progress=None) -> dict:
+                 commands: str = "equal", single_track: bool = True, effects=None, progress=None) -> dict:
     """Sweep δ × ω (× soil × slope); returns {"cells": [...], "fits": [...], ...} (see module doc).
 
     ``commands``: "equal" (every wheel at ω, the seed's experiment) or "kinematic" (Ackermann
     angles and rolling rates; with them the all-wheel model should agree with the bicycle
     model, which isolates the wheel-speed conflict as the cause of the difference).
+    ``single_track``: also map the single track with the contact law per axle (third model,
+    ~0.3 s per cell). ``effects``: contact-law effects of every model (None: all).
     Every cell is validated before any rollout: steering past the joint limits, ω <= 0 (a
     steady-state map needs forward motion) or past the drive limit, unknown soils raise.
     Slopes: the rover starts heading uphill on ``slope:<deg>``; the bicycle model is the
@@ -604,7 +606,7 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
     cells, fits = [], []
     wall0 = time.perf_counter()
     for soil, sp in zip(soils, soil_params):
-        model = bic.bicycle_model(geometry, sp)
+        model = bic.bicycle_model(geometry, sp, effects=effects)
         for slope in slopes_deg:
             terrain = None if slope == 0 else f"slope:{slope:g}"
             for d in steer_deg:
@@ -615,7 +617,7 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                             "kinematic_radius_m": kin.radius}
                     try:
                         scen = _scenario(urdf, soil, d, steer_pattern, w, duration_s, dt, integrator, terrain,
-                                         commands, geometry, settle_s)
+                                         commands, geometry, settle_s, effects)
                         traj = _simulate_with_retry(simulate, scen, cell)
                         x, y, yaw, speed, yr, beta = _all_wheel_series(traj)
                         st = _steady(traj.t, 0.5)
@@ -630,6 +632,12 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                     cell["bicycle"] = _cell_values(x[st], y[st], yaw[st], speed[st], yr[st], beta[st], kin.radius,
                                                    abs(model.slip))
                     cell["bicycle"]["eq1_radius_m"] = model.steady_state(model.vehicle_speed(w, d_f, d_r)[0], d_f, d_r).radius
+                    if single_track:
+                        nt = bic.simulate_nonlinear(model, d_f, d_r, w, duration_s, 0.02)
+                        x, y, yaw, speed, yr, beta = _bic_series(nt)
+                        st = _steady(nt.t, 0.5)
+                        cell["single_track"] = _cell_values(x[st], y[st], yaw[st], speed[st], yr[st], beta[st], kin.radius,
+                                                            float(np.mean(np.abs(nt.slip[st]))))
                     ra, rb = cell["all_wheel"].get("radius_m"), cell["bicycle"]["radius_m"]
                     if ra is not None:
                         err = _rel(rb, ra)
@@ -641,7 +649,8 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                     if progress:
                         progress(cell)
             fits.extend(_fit_stability(cells, sp.name, slope, model, geometry))
-    return {"steer_pattern": steer_pattern, "commands": commands, "steer_deg": list(steer_deg), "wheel_speeds_rad_s": list(wheel_speeds),
+    return {"steer_pattern": steer_pattern, "commands": commands, "effects": "all" if effects is None else effects,
+            "models": ["all_wheel", "bicycle"] + (["single_track"] if single_track else []), "steer_deg": list(steer_deg), "wheel_speeds_rad_s": list(wheel_speeds),
             "soils": [s.name for s in soil_params], "slopes_deg": list(slopes_deg), "duration_s": duration_s,
             "dt_s": dt, "integrator": integrator, "threshold_pct": threshold_pct, "urdf": str(urdf),
             "cells": cells, "fits": fits, "wall_s": time.perf_counter() - wall0}
@@ -721,11 +730,12 @@ def write_map_outputs(result: dict, out) -> Path:
     _write_json(out / "steering_map.json", result)
     cols = ["soil", "slope_deg", "steer_deg", "wheel_speed_rad_s", "kinematic_radius_m"]
     qty = ["radius_m", *MAP_QUANTITIES, "speed_m_s"]
-    header = cols + [f"all_wheel_{q}" for q in qty] + [f"bicycle_{q}" for q in qty] + \
+    models = result.get("models", ["all_wheel", "bicycle"])
+    header = cols + [f"{m}_{q}" for m in models for q in qty] + \
         ["bicycle_radius_error_pct", "bicycle_wrong", "character"]
     lines = [",".join(header)]
     for c in result["cells"]:
-        row = [c[k] for k in cols] + [c["all_wheel"].get(q) for q in qty] + [c["bicycle"].get(q) for q in qty] + \
+        row = [c[k] for k in cols] + [c.get(m, {}).get(q) for m in models for q in qty] + \
             [c.get("bicycle_radius_error_pct"), c.get("bicycle_wrong"), c.get("character")]
         lines.append(",".join("" if v is None else (f"{v:.6g}" if isinstance(v, float) else str(v)) for v in row))
     (out / "steering_map.csv").write_text("\n".join(lines) + "\n")
@@ -774,16 +784,18 @@ def _outline():
 
 
 def plot_maps(result, soil, slope, path) -> None:
-    """2 × 4 heat maps: rows all-wheel / bicycle, columns the four map quantities (shared
-    colour scale per column)."""
+    """Heat maps: one row per model (all-wheel, bicycle, single track), columns the four map
+    quantities (shared colour scale per column)."""
     plt = _plt()
-    fig, axs = plt.subplots(2, 4, figsize=(18, 7.5))
+    models = result.get("models", ["all_wheel", "bicycle"])
+    names = {"all_wheel": "all-wheel", "bicycle": "bicycle", "single_track": "single track (contact law)"}
+    fig, axs = plt.subplots(len(models), 4, figsize=(18, 3.75 * len(models)), squeeze=False)
     for j, q in enumerate(MAP_QUANTITIES):
-        Za, Zb = _grid(result, soil, slope, "all_wheel", q), _grid(result, soil, slope, "bicycle", q)
-        both = np.concatenate([Za[np.isfinite(Za)], Zb[np.isfinite(Zb)]])
+        Zs = [_grid(result, soil, slope, m, q) for m in models]
+        both = np.concatenate([Z[np.isfinite(Z)] for Z in Zs])
         vmin, vmax = (float(both.min()), float(both.max())) if both.size else (None, None)
-        _heat(axs[0, j], fig, Za, result, f"all-wheel: {_LABELS[q]}", vmin=vmin, vmax=vmax)
-        _heat(axs[1, j], fig, Zb, result, f"bicycle: {_LABELS[q]}", vmin=vmin, vmax=vmax)
+        for i, (m, Z) in enumerate(zip(models, Zs)):
+            _heat(axs[i, j], fig, Z, result, f"{names[m]}: {_LABELS[q]}", vmin=vmin, vmax=vmax)
     fig.suptitle(f"steering characteristics, {soil}, slope {slope:g}°, pattern {result['steer_pattern']}, "
                  f"{result.get('commands', 'equal')} wheel commands "
                  f"(steady state over the last half of {result['duration_s']:g} s)", fontsize=11)
@@ -857,6 +869,8 @@ def register_cli(subparsers) -> None:
     m.add_argument("--duration-s", type=float, default=5.0, help="time per cell [s] (steady window: last half)")
     m.add_argument("--commands", default="equal", choices=COMMAND_MODES,
                    help="equal: every wheel at ω (seed); kinematic: Ackermann angles and rolling rates")
+    m.add_argument("--effects", default=None, help="comma-separated contact-law effects (default: all)")
+    m.add_argument("--no-single-track", action="store_true", help="map only the all-wheel and bicycle models")
     m.add_argument("--threshold-pct", type=float, default=10.0, help="bicycle radius error flagged above this [%%]")
     m.add_argument("--urdf", default="urdf/rover4.urdf")
     m.add_argument("--dt", type=float, default=1e-3, help="all-wheel time step [s] (default 1e-3; a diverged cell is "
@@ -886,7 +900,8 @@ def _run_map(args) -> int:
                        wheel_speeds=_floats(args.wheel_speeds_rad_s, "wheel_speeds_rad_s"), soils=soils,
                        slopes_deg=_floats(args.slopes_deg, "slopes_deg"), steer_pattern=args.steer_pattern,
                        duration_s=args.duration_s, urdf=args.urdf, dt=args.dt, integrator=args.integrator,
-                       threshold_pct=args.threshold_pct, commands=args.commands,
+                       threshold_pct=args.threshold_pct, commands=args.commands, effects=args.effects,
+                       single_track=not args.no_single_track,
                        progress=lambda c: print(f"  {c['soil']} slope {c['slope_deg']:g} δ {c['steer_deg']:g}° ω "
                                                 f"{c['wheel_speed_rad_s']:g}: ρ/ρ_kin all-wheel "
                                                 f"{c['all_wheel'].get('radius_over_kinematic', float('nan')):.3f}, bicycle "
