@@ -194,6 +194,14 @@ def test_rover_keyframes_are_pinocchio_placements(viz_short_trajectory):
     # the camera follows: the scene is shifted so that the base sits at the origin
     shift = _clip(anim, "/meshcat")["position"]
     np.testing.assert_allclose(shift[:, :2], -traj.q[idx, :2], atol=1e-12)
+    # or not: a fixed scene shift, centred on the drawn area
+    still, rec = _scene(traj, style=viz.SceneStyle(follow=False))
+    assert not [k for k in still.animation().clips if k.lower() == "/meshcat"]
+    import umsgpack
+    from meshcat.servers.tree import find_node
+    matrix = umsgpack.unpackb(find_node(rec.tree, ["meshcat"]).transform)["matrix"]
+    centre = (traj.q[:, :2].min(axis=0) + traj.q[:, :2].max(axis=0)) / 2
+    np.testing.assert_allclose(matrix[12:14], -centre, atol=0.2)  # wheels widen the area a little
 
 
 # --- terrain --------------------------------------------------------------------------
