@@ -108,6 +108,8 @@ def test_html_replay_draws_the_rover_and_plays(browser, tmp_path):
     for w in viz_trajectory.wheel_names:
         assert f"/meshcat/forces/{w}/<object>" in tree and f"/meshcat/sinkage/{w}/<object>" in tree
     assert "/meshcat/terrain/<object>" in tree and "/meshcat/trail/<object>" in tree
+    # offline: the page fetched nothing (no script, style, image or font from anywhere)
+    assert browser.evaluate("performance.getEntriesByType('resource').map(e => e.name)") == []
     _settle(browser)
     img = browser.screenshot()
     changed = assert_rover_drawn(img, empty_img)
