@@ -479,8 +479,14 @@ def write_report(path: Path, results: dict) -> None:
         lines.append("")
     if "scaling" in results:
         s = results["scaling"]
-        lines += ["## scaling: cost per step against the number of wheels", "", s["method"], "",
-                  _md_table(s["cases"]), "", "Fitted growth exponents (cost ~ wheels^p):", ""]
+        lines += ["## scaling: cost per step against the number of wheels", "", s["method"], ""]
+        titles = {"step": "Whole step (dt = 1 ms), with its stage split", "fd": "Forward dynamics alone",
+                  "refresh": "Semi-implicit operator refresh and its parts (inside the step's integration stage)"}
+        for what, title in titles.items():
+            sub = [c for c in s["cases"] if c["keys"]["what"] == what]
+            if sub:
+                lines += [f"### {title}", "", _md_table(sub), ""]
+        lines += ["Fitted growth exponents (cost ~ wheels^p) and ABA/dense ratios:", ""]
         for k, val in s["summary"].items():
             lines.append(f"- {k}: {_fmt(val) if isinstance(val, float) else val}")
         lines += ["", "![scaling](scaling.png)", ""]
