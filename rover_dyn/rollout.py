@@ -159,7 +159,7 @@ def _wrench_to_fext(Hs, Hp, parent_of, P, C, AXLE, Fc, Mc, VN, H, c_z, Fw, Mw, f
 
 @numba.njit(cache=True)
 def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq, v_eps, c_z, with_h,
-                    dQ_dq, dQ_dv):
+                    dQ_dq, dQ_dv, exact):
     """∂Q/∂q and ∂Q/∂v (nv, nv) of the soil generalized forces Q = Σ_k J_kᵀ w_k.
 
     w_k (contact frame, about the centre) depends on u_k = (v_x, v_y, ω, h); ∂w/∂u by
@@ -169,7 +169,11 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
     −∂M_y/∂ω) exceeds the tangent's: the slip forces saturate like Coulomb friction near
     standstill (|s| = 1 once |r ω| or |v_x| exceeds the tiny regularisation scale), where the
     tangent is ~0 and a linearly implicit step chatters across zero; the chord makes the
-    step land near rest instead (any Jacobian keeps a W-method consistent). u_k = G_k v with G_k from the wheel-centre Jacobian
+    step land near rest instead (any Jacobian keeps a W-method consistent). Chords are
+    only taken outside the regularisation zone (|u_i| > 2 v_eps). The slip dependence of
+    F_z (through theta_m) is left out: it is no damping, and at standstill its slope is
+    huge and would make the implicit step amplify rather than damp. ``exact=True`` keeps
+    the plain tangent Jacobian (for checks against finite differences). u_k = G_k v with G_k from the wheel-centre Jacobian
     J_lin,p = J_lin − [p]× J_ang (world Jacobian ``J`` about the origin) and the contact
     axes; ∂h/∂q = −n·J_lin,p (tangent space)."""
     nw = VX.shape[0]
@@ -233,10 +237,10 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
             for e in range(3):
                 dw[e, i] = (Fp[idx, e] - F0[k, e]) / steps[i, k] if steps[i, k] > 0 else 0.0
                 dw[3 + e, i] = (Mp[idx, e] - M0[k, e]) / steps[i, k] if steps[i, k] > 0 else 0.0
-        for i in range(3):  # chord columns where they damp more (see the docstring)
+        for i in range(3 if not exact else 0):  # chord columns where they damp more (see the docstring)
             st = steps[4 + i, k]
-            if abs(st) < 1e-9:
-                continue
+            if abs(st if i < 2 else st * radius[k]) < 2.0 * v_eps:
+                continue  # inside the regularisation zone the tangent is the right slope
             idx = (4 + i) * nw + k
             if i == 2:
                 w_self = (Mp[idx, 1] - M0[k, 1]) / st   # M_y against omega
@@ -248,6 +252,11 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
                 for e in range(3):
                     dw[e, i] = (Fp[idx, e] - F0[k, e]) / st
                     dw[3 + e, i] = (Mp[idx, e] - M0[k, e]) / st
+        # F_z depends on the slip through theta_m (not a damping; at standstill that slope
+        # is huge and non-dissipative): kept explicit, only the damper acts on F_z
+        if not exact:
+            for i in range(3):
+                dw[2, i] = 0.0
         # column 3 of the velocity map is v_n (the damper), not h
         dh = np.empty(6)
         for e in range(6):
@@ -436,7 +445,7 @@ class RoverSystem:
         self._S_age += 1
         return self._S
 
-    def linearize(self, q, v, t):
+    def linearize(self, q, v, t, exact: bool = False):
         """(a, A_q, A_v): a of eq. (19) and its Jacobians in the tangent space.
 
         A = ∂ABA/∂(q, v) at fixed τ and fext (``pin.computeABADerivatives``)
@@ -444,13 +453,15 @@ class RoverSystem:
         with Q_soil = Σ_k J_kᵀ w_k the soil wrenches as generalized forces; ∂w_k/∂(v_x, v_y,
         ω, h) by forward differences of the contact law (one batched call of 4W wheels) and
         the damper analytically; v_x, v_y, ω, v_n, h linear in v (q) through the contact-frame
-        Jacobian of each wheel (the rotation of the frame itself is neglected).
+        Jacobian of each wheel (the rotation of the frame itself is neglected). Unless
+        ``exact``, the soil part is the integrators' Jacobian (chords near standstill, no
+        slip dependence of F_z; see :func:`_soil_jacobians`).
         """
         model, data = self.model, self.data
         a = self.acceleration(q, v, t).copy()
         tau = self.tau if self.controller is None else self.controller.tau
         if self.contact is not None:
-            dQ_dq_c, dQ_dv_c = self._contact_jacobians(q, with_h=True)
+            dQ_dq_c, dQ_dv_c = self._contact_jacobians(q, with_h=True, exact=exact)
         pin.computeABADerivatives(model, data, q, v, tau, self.fext)
         A_q = np.array(data.ddq_dq)
         A_v = np.array(data.ddq_dv)
@@ -470,7 +481,7 @@ class RoverSystem:
         A_v += Minv @ dQ_dv
         return a, A_q, A_v
 
-    def _contact_jacobians(self, q, with_h: bool = True):
+    def _contact_jacobians(self, q, with_h: bool = True, exact: bool = False):
         """(∂Q/∂q, ∂Q/∂v) of the soil generalized forces at the last evaluated state
         (:func:`_soil_jacobians`; uses ``data.J`` from that evaluation)."""
         nv = self.nv
@@ -478,12 +489,22 @@ class RoverSystem:
         dQ_dv = np.zeros((nv, nv))
         _soil_jacobians(self.J, self.support, self.centers, self.frames, self._p, self.VX, self.VY, self.OM,
                         self.sinkage, self.Fc[:, 2].copy(), self.radius, self.contact.nodes, self.contact.weights,
-                        self.v_eps, self.c_z, with_h, dQ_dq, dQ_dv)
+                        self.v_eps, self.c_z, with_h, dQ_dq, dQ_dv, exact)
         return dQ_dq, dQ_dv
 
     # ---------------- diagnostics
     def kinetic_energy(self, q, v) -> float:
         return float(pin.computeKineticEnergy(self.model, self.data, q, v))
+
+    def explicit_stiffness_frequency(self, q, v, t) -> float:
+        """ω_max = max sqrt|eig(A_q)| [rad/s]: the stiffest spring of the linearisation
+        (steering PD, drive integral, vertical soil, differential), which the semi-implicit
+        step integrates explicitly. NaN if unavailable."""
+        try:
+            _, A_q, _ = self.linearize(q, v, t)
+            return float(np.sqrt(np.abs(np.linalg.eigvals(A_q))).max())
+        except Exception:  # noqa: BLE001 - a diagnostic
+            return float("nan")
 
     def stability_limit(self, q, v, t, method: str = "symplectic") -> float:
         """Largest dt [s] for which an explicit method is linearly stable at (q, v): the
@@ -735,22 +756,27 @@ def energy_bound(system: RoverSystem, scenario_speed: float) -> float:
     return 100.0 * max(m * 9.81 * r, ke_cmd, 1.0)
 
 
-#: Chatter detection: accelerations above this [m/s², rad/s²] that reverse at every step.
+#: Chatter detection: velocity increments that reverse at every step and exceed both
+#: CHATTER_ACCEL dt [m/s², rad/s²] and CHATTER_REL (|v| + 0.01) (so that a bounded jitter of
+#: a fraction of a mm/s at rest is not called a divergence).
 CHATTER_ACCEL = 0.05
+CHATTER_REL = 0.02
 #: Number of consecutive checks showing chatter before a rollout is declared diverged.
 CHATTER_CHECKS = 3
 
 
-def _chatter(v2, v1, v0, dt) -> bool:
-    """True if the last two velocity increments reverse (cos < -0.5) with |Δv|/dt above
-    CHATTER_ACCEL: a mode oscillating at the step frequency, which no resolved solution does."""
+def _chatter(v2, v1, v0, dt) -> float:
+    """The amplitude |Δv| if the last two velocity increments reverse (cos < -0.5) and exceed
+    the floor (CHATTER_ACCEL dt, CHATTER_REL (|v| + 0.01)), else 0: a mode oscillating at the
+    step frequency, which no resolved solution does."""
     d1 = v0 - v1
     d0 = v1 - v2
     n1 = float(np.linalg.norm(d1))
     n0 = float(np.linalg.norm(d0))
-    if n1 < CHATTER_ACCEL * dt or n0 < CHATTER_ACCEL * dt:
-        return False
-    return float(d1 @ d0) < -0.5 * n1 * n0
+    floor = max(CHATTER_ACCEL * dt, CHATTER_REL * (float(np.linalg.norm(v0)) + 0.01))
+    if n1 < floor or n0 < floor:
+        return 0.0
+    return n1 if float(d1 @ d0) < -0.5 * n1 * n0 else 0.0
 
 
 def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, integrator: str = "semi_implicit",
@@ -761,7 +787,10 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
     Every ``check_every`` steps: the state must be finite, the kinetic energy below
     ``energy_limit`` and the velocity free of step-frequency chatter (a numerically unstable
     mode that saturates instead of blowing up: two consecutive increments of opposite
-    direction, for CHATTER_CHECKS checks in a row). Otherwise, and when a wheel is buried
+    direction, not decaying, for CHATTER_CHECKS checks in a row). Linear checks every simulated
+    second: explicit methods against their stability region (:meth:`RoverSystem.stability_limit`);
+    ``semi_implicit``, whose position dependence is explicit, against dt ω_max < 2 (the
+    symplectic-Euler limit of the stiffest spring, :meth:`RoverSystem.explicit_stiffness_frequency`). Otherwise, and when a wheel is buried
     (h >= r), raises DivergenceError with a suggested dt (``err.suggested_dt``).
     """
     method = integrators.get_integrator(integrator)
@@ -773,6 +802,7 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
     ctrl = system.controller
     q_prev, v_prev, v_prev2, t = q, v, v, t0
     chatter_count = 0
+    chatter_amp = 0.0
     dt_max = float("nan")
     try:
         for i in range(n):
@@ -789,12 +819,21 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
                 ke = system.kinetic_energy(q, v)
                 if ke > energy_limit:
                     raise DivergenceError(f"kinetic energy {ke:.4g} J exceeds the bound {energy_limit:.4g} J")
-                if i >= 2 and _chatter(v_prev2, v_prev, v, dt):
+                amp = _chatter(v_prev2, v_prev, v, dt) if i >= 2 else 0.0
+                if amp > 0.0 and amp >= 0.97 * chatter_amp:  # sustained or growing, not decaying
                     chatter_count += 1
                     if chatter_count >= CHATTER_CHECKS:
                         raise DivergenceError("the velocity oscillates at the step frequency (unresolved stiff mode)")
-                else:
+                elif amp == 0.0:
                     chatter_count = 0
+                chatter_amp = amp
+            if (integrator == "semi_implicit" and system.contact is not None
+                    and i % stability_every == min(99, stability_every - 1)):
+                omega_max = system.explicit_stiffness_frequency(q, v, t + dt)
+                if omega_max * dt >= 2.0:
+                    dt_max = 1.5 / omega_max
+                    raise DivergenceError(f"dt is beyond the explicit stiffness limit of semi_implicit: "
+                                          f"omega_max dt = {omega_max * dt:.3g} >= 2 (omega_max = {omega_max:.4g} rad/s)")
             if explicit and system.contact is not None and i % stability_every == stability_every - 1:
                 dt_max = system.stability_limit(q, v, t + dt, integrator)
                 if math.isfinite(dt_max) and dt > dt_max:
@@ -805,6 +844,8 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
             if not math.isfinite(dt_max) and np.isfinite(v_prev).all():
                 dt_max = system.stability_limit(q_prev, v_prev, t, integrator)
             suggested = 0.8 * dt_max if math.isfinite(dt_max) and dt_max < dt else dt / 4.0
+        elif integrator == "semi_implicit" and math.isfinite(dt_max) and dt_max < dt:
+            suggested = dt_max
         else:
             suggested = dt / 2.0 if integrator == "implicit" else dt / 4.0
         msg = (f"rollout diverged at t = {t:.4g} s with dt = {dt:g} s ({integrator}): {exc}. "

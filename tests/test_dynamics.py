@@ -184,14 +184,15 @@ def test_energy_error_of_rk4_has_order_four():
 
 
 def test_linearization_matches_finite_differences():
-    """linearize(): A_v of eq. (19) on soil against central differences of the acceleration."""
+    """linearize(exact=True): A_v of eq. (19) on soil against central differences of the
+    acceleration (the integrators use a modified soil Jacobian, see rollout._soil_jacobians)."""
     from rover_dyn.rollout import Scenario, build_system, initial_state
 
     sc = Scenario(steer_deg=10.0, settle_s=0.0)
     system, steer = build_system(sc)
     q, v = initial_state(system, sc, steer)
     q, v, _ = run(system, q, v, 0.0, 1.0, 1e-3)  # moving, in contact
-    a, A_q, A_v = system.linearize(q, v, 0.0)
+    a, A_q, A_v = system.linearize(q, v, 0.0, exact=True)
     eps = 1e-7
     A_v_fd = np.zeros_like(A_v)
     for i in range(system.nv):

@@ -1,0 +1,200 @@
+"""Rollouts of the all-wheel dynamics model: analytic rest state, symmetry, robustness,
+divergence detection, the 10 ms implicit integrator against a fine reference, the CLI."""
+from __future__ import annotations
+
+import json
+import math
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rover_dyn.cli import main as cli_main
+from rover_dyn.control import Profile
+from rover_dyn.errors import DivergenceError, ParameterError, UnknownNameError
+from rover_dyn.rollout import Scenario, build_system, initial_state, run, simulate
+from rover_dyn.terrain import HeightMap, Slope
+from rover_dyn.terramechanics import ALL_EFFECTS, quasi_static_sinkage
+from rover_dyn.trajectory import Trajectory
+
+REPO = Path(__file__).resolve().parents[1]
+ROVER4 = str(REPO / "urdf/rover4.urdf")
+RB6 = str(REPO / "urdf/rocker_bogie6.urdf")
+
+
+def _at_rest(urdf=ROVER4, terrain=None, T=2.0, effects=None):
+    sc = Scenario(urdf=urdf, wheel_speed_rad_s=0.0, settle_s=0.0, terrain=terrain, effects=effects)
+    system, steer = build_system(sc)
+    q0, v0 = initial_state(system, sc, steer)
+    q, v, _ = run(system, q0, v0, 0.0, T, sc.dt)
+    return system, q0, q, v
+
+
+#: The rocker-bogie's passive joints let wheels turn by mm/s at rest; the contact law's
+#: F_z depends on s through theta_m = (a0 + a1 s) theta_f and s jumps to +-1 at standstill,
+#: so F_z jumps by ~13 % (terramechanics issue, reported): at rest it is run without that effect.
+NO_PEAK_SHIFT = sorted(ALL_EFFECTS - {"stress_peak_shift"})
+
+
+@pytest.mark.parametrize("urdf,effects", [(ROVER4, None), (RB6, NO_PEAK_SHIFT)], ids=["rover4", "rocker_bogie6"])
+def test_rest_on_flat_soil_settles_at_the_single_wheel_sinkage(urdf, effects):
+    """At rest every wheel sinks to the quasi-static sinkage the single-wheel model gives
+    for its own static load (s = 0, beta = 0), within 2 %; the loads sum to m g."""
+    system, _, q, v = _at_rest(urdf, effects=effects, T=3.0)
+    loads = system.force_world[:, 2].copy()
+    assert math.isclose(loads.sum(), system.vehicle.mass * 9.81, rel_tol=1e-3)
+    h_single = quasi_static_sinkage(system.contact, loads)
+    assert np.all(np.abs(system.sinkage / h_single - 1.0) < 0.02), (system.sinkage, h_single)
+
+
+@pytest.mark.parametrize("urdf,effects", [(ROVER4, None), (RB6, NO_PEAK_SHIFT),
+                                          pytest.param(RB6, None, marks=pytest.mark.xfail(
+                                              strict=True, reason="F_z(s) at standstill, see NO_PEAK_SHIFT"))],
+                         ids=["rover4", "rocker_bogie6", "rocker_bogie6-all-effects"])
+def test_rest_stays_at_rest(urdf, effects):
+    system, q_start, q, v = _at_rest(urdf, effects=effects, T=3.0)
+    q1, v1, _ = run(system, q, v, 3.0, 1.0, 1e-3)
+    assert np.abs(v1).max() < 1e-4
+    assert np.linalg.norm(q1[:2] - q[:2]) < 1e-5  # no creep over one second
+    assert abs(q1[2] - q[2]) < 1e-5  # settled vertically
+
+
+def test_slope_normal_loads_balance_gravity():
+    angle = math.radians(8.0)
+    system, _, q, v = _at_rest(terrain=Slope(angle), T=1.5)
+    n = system.frames[:, :, 2]  # contact normals
+    normal_load = np.einsum("ki,ki->k", system.force_world, n).sum()
+    assert math.isclose(normal_load, system.vehicle.mass * 9.81 * math.cos(angle), rel_tol=5e-3)
+
+
+def test_mirror_symmetry_of_steering():
+    kw = dict(duration_s=3.0, settle_s=0.5, wheel_speed_rad_s=0.4, record_dt=0.1)
+    left = simulate(Scenario(steer_deg=15.0, **kw)).base_pose_planar()
+    right = simulate(Scenario(steer_deg=-15.0, **kw)).base_pose_planar()
+    assert abs(left[-1, 2]) > math.radians(1.0)  # it does turn
+    assert np.allclose(left[:, 0], right[:, 0], atol=1e-7)
+    assert np.allclose(left[:, 1], -right[:, 1], atol=1e-7)
+    assert np.allclose(left[:, 2], -right[:, 2], atol=1e-7)
+
+
+def test_start_stop_reverse_is_finite_and_reverses():
+    profile = Profile(([0.0, 1.0, 2.5, 3.0, 3.5, 5.0], [0.0, 0.4, 0.4, 0.0, -0.4, -0.4]))
+    tr = simulate(Scenario(wheel_speed_rad_s=profile, steer_deg=10.0, duration_s=5.0, settle_s=0.3, record_dt=0.01))
+    for name in ("q", "v", "slip", "slip_angle", "sinkage", "wrench", "wheel_center"):
+        assert np.isfinite(getattr(tr, name)).all(), name
+    pose = tr.base_pose_planar()
+    i_max = int(np.argmax(pose[:, 0]))
+    assert 2.4 < tr.t[i_max] < 3.6  # forward until the command reverses
+    assert pose[-1, 0] < pose[i_max, 0] - 0.02  # then backwards
+    assert tr.v[-1, 0] < 0.0
+
+
+def test_lift_off_and_landing_are_finite():
+    """Dropped from 4 cm with spinning wheels: no contact (h <= 0, zero wrench), then landing."""
+    sc = Scenario(wheel_speed_rad_s=0.4, settle_s=0.0)
+    system, steer = build_system(sc)
+    q0 = system.vehicle.q_on_ground(sinkage=-0.04)
+    v0 = np.zeros(system.nv)
+    system.acceleration(q0, v0, 0.0)
+    assert np.all(system.sinkage < 0) and not system.force_world.any()
+    q, v, _ = run(system, q0, v0, 0.0, 1.5, 1e-3)
+    assert np.isfinite(q).all() and np.isfinite(v).all()
+    assert np.all(system.sinkage > 0) and abs(v[2]) < 1e-2
+
+
+def test_rough_heightmap_rocker_bogie_is_finite():
+    x = np.arange(0.0, 3.01, 0.1)
+    y = np.arange(-1.0, 1.01, 0.1)
+    X, Y = np.meshgrid(x, y, indexing="ij")
+    bumps = 0.03 * np.sin(2 * np.pi * X / 0.6) * np.cos(2 * np.pi * (Y - 0.2) / 0.9)  # not left/right symmetric
+    hm = HeightMap(bumps, 0.1, 0.1, x0=-0.5, y0=-1.0)
+    tr = simulate(Scenario(urdf=RB6, terrain=hm, wheel_speed_rad_s=0.6, duration_s=3.0, settle_s=0.3, record_dt=0.05))
+    assert np.isfinite(tr.q).all() and np.isfinite(tr.wrench).all()
+    rocker = tr.q[:, 7]  # left rocker angle (first joint after the root)
+    assert np.ptp(rocker) > 5e-3  # the suspension works
+
+
+@pytest.mark.parametrize("integrator,dt", [("semi_implicit", 0.02), ("rk4", 1e-3), ("symplectic", 2e-3)])
+def test_too_large_dt_is_detected_with_a_suggestion(integrator, dt):
+    with pytest.raises(DivergenceError) as info:
+        simulate(Scenario(steer_deg=15.0, duration_s=4.0, settle_s=0.5, dt=dt, integrator=integrator))
+    err = info.value
+    assert 0 < err.suggested_dt < dt
+    assert "Suggested dt" in str(err)
+
+
+def test_every_model_loads_and_steps_without_warnings():
+    for path in sorted((REPO / "urdf").glob("*.urdf")):
+        with warnings.catch_warnings():
+            warnings.simplefilter("error")
+            tr = simulate(Scenario(urdf=str(path), steer_deg=5.0, duration_s=0.5, settle_s=0.2, record_dt=0.05))
+        assert tr.n_samples == 11 and np.isfinite(tr.q).all(), path.name
+
+
+def _end_pose(scenario):
+    return simulate(scenario).base_pose_planar()[-1]
+
+
+def test_implicit_10ms_matches_a_fine_reference_quickly():
+    """4 s of the seed's manoeuvre: linearly implicit Euler at dt = 10 ms against the
+    semi-implicit integrator at 0.25 ms (the full 13 s / 0.1 ms case is the slow test)."""
+    base = Scenario(steer_deg=15.0, duration_s=4.0, settle_s=1.0)
+    ref = _end_pose(base.replace(dt=2.5e-4))
+    coarse = _end_pose(base.replace(dt=1e-2, integrator="implicit"))
+    assert np.hypot(*(coarse[:2] - ref[:2])) < 1e-3  # [m]
+    assert abs(coarse[2] - ref[2]) < math.radians(0.05)
+
+
+@pytest.mark.slow
+def test_implicit_10ms_on_the_seed_manoeuvre_against_0p1ms():
+    base = Scenario(steer_deg=15.0, duration_s=13.0, settle_s=1.0)
+    ref = _end_pose(base.replace(dt=1e-4))
+    coarse = _end_pose(base.replace(dt=1e-2, integrator="implicit"))
+    assert np.hypot(*(coarse[:2] - ref[:2])) < 1e-3
+    assert abs(coarse[2] - ref[2]) < math.radians(0.05)
+
+
+@pytest.mark.slow
+def test_convergence_order_on_soil():
+    """Semi-implicit and implicit Euler are first order on the soil manoeuvre (fitted)."""
+    base = Scenario(steer_deg=15.0, duration_s=3.0, settle_s=0.5)
+    ref = _end_pose(base.replace(dt=1e-4))
+    for integrator, dts in (("semi_implicit", [4e-3, 2e-3, 1e-3]), ("implicit", [1e-2, 5e-3, 2.5e-3])):
+        errs = [np.linalg.norm(_end_pose(base.replace(dt=dt, integrator=integrator))[:2] - ref[:2]) for dt in dts]
+        slope = np.polyfit(np.log(dts), np.log(errs), 1)[0]
+        assert 0.6 < slope < 1.6, (integrator, slope, errs)
+
+
+def test_scenario_validation_names_the_field():
+    with pytest.raises(ParameterError, match="dt"):
+        Scenario(dt=-1e-3)
+    with pytest.raises(ParameterError, match="steer_pattern"):
+        Scenario(steer_pattern="diagonal")
+    with pytest.raises(UnknownNameError, match="integrator"):
+        Scenario(integrator="euler")
+    with pytest.raises(UnknownNameError, match="jfr2007"):
+        build_system(Scenario(soil="no-such-soil"))
+    with pytest.raises(ParameterError, match="steer_deg"):
+        build_system(Scenario(steer_deg=[1.0, 2.0]))
+
+
+def test_trajectory_shapes_and_roundtrip(tmp_path):
+    tr = simulate(Scenario(steer_deg=5.0, duration_s=0.3, settle_s=0.1, record_dt=0.05))
+    N, W = tr.n_samples, 4
+    assert tr.q.shape == (N, 19) and tr.v.shape == (N, 14)
+    assert tr.slip.shape == (N, W) and tr.wrench.shape == (N, W, 6) and tr.wheel_center.shape == (N, W, 3)
+    back = Trajectory.load_npz(tr.save_npz(tmp_path / "t.npz"))
+    assert np.array_equal(back.q, tr.q) and back.wheel_names == tr.wheel_names
+
+
+def test_cli_simulate_writes_its_outputs(tmp_path):
+    out = tmp_path / "run"
+    code = cli_main(["simulate", "--urdf", ROVER4, "--soil", "jfr2007", "--steer-deg", "15",
+                     "--wheel-speed-rad-s", "0.4", "--duration-s", "1", "--settle-s", "0.2", "--out", str(out)])
+    assert code == 0
+    for name in ("trajectory.csv", "trajectory.npz", "path.png", "wheels.png", "summary.json"):
+        assert (out / name).is_file(), name
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["end_pose"]["x_m"] > 0 and set(summary["wheels"]) == set(Trajectory.load_npz(out / "trajectory.npz").wheel_names)
+    assert cli_main(["simulate", "--urdf", ROVER4, "--soil", "nope", "--out", str(out)]) == 2
