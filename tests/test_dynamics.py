@@ -203,3 +203,21 @@ def test_linearization_matches_finite_differences():
         A_v_fd[:, i] = (ap - am) / (2 * eps)
     scale = np.abs(A_v_fd).max()
     assert np.abs(A_v - A_v_fd).max() < 2e-3 * scale
+
+
+def test_spacedyn_doc_example_runs_and_matches_the_dense_solve():
+    """The first code block of docs/coming-from-spacedyn.md runs as written."""
+    import os
+    import re
+
+    text = (REPO / "docs/coming-from-spacedyn.md").read_text()
+    code = re.search(r"```python\n(.*?)```", text, re.S).group(1)
+    ns: dict = {}
+    cwd = os.getcwd()
+    try:
+        os.chdir(REPO)
+        exec(compile(code, "coming-from-spacedyn.md", "exec"), ns)
+    finally:
+        os.chdir(cwd)
+    a_dense = forward_dynamics_dense(ns["model"], ns["q"], ns["v"], ns["tau"], ns["wrenches"])
+    assert np.allclose(ns["a"], a_dense, atol=1e-9)
