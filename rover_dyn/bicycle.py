@@ -65,6 +65,15 @@ y_c = L / (tan δ_f − tan δ_r), x_c = L_f − y_c tan δ_f (instantaneous cen
 origin at the CoM); radius of the CoM sqrt(x_c² + y_c²) (:func:`kinematic_turn`). L/δ is
 its small-angle form (4 % larger at δ = 20°).
 
+Beyond the seed: one spin rate for every wheel
+----------------------------------------------
+The single track cannot see that the inner and outer wheels of an axle, spinning at one
+rate, must slip differently. :attr:`BicycleModel.differential_slip_factor` K_d is the
+first-order correction, ρ = L (1 + K_s v² + K_d)/(δ_f − δ_r), with K_x = ∂F_x/∂s from the
+contact law (:func:`longitudinal_stiffness`). rover4 on jfr2007: K_x = 86 N, C = 488 N/rad,
+K_d = 0.148; the all-wheel model gives ρ/ρ_kin = 1.153 at δ = 5° (0.4 % off), 1.169 at 10°,
+1.233 at 20°, 1.319 at 30° (the first-order theory misses the growth with δ).
+
 Dynamic single-track models
 ---------------------------
 Both integrate (X, Y, ψ, u, v, r): position of the CoM [m], yaw [rad], body-frame velocity
@@ -411,6 +420,16 @@ def cornering_stiffness(model, load: float, slip: float = 0.0, beta_ref: float =
                               sinkage=float(h[0]), beta_ref=beta_ref)
 
 
+def longitudinal_stiffness(model, load: float, slip: float = 0.0, ds: float = 0.01) -> float:
+    """K_x = ∂F_x/∂s of one wheel [N per unit slip] at β = 0: central difference
+    [F_x(s + ds) − F_x(s − ds)] / (2 ds), each at its quasi-static sinkage (eq. 11)."""
+    if not (math.isfinite(load) and load > 0):
+        raise ParameterError("load", load, "a finite load > 0 [N]", "longitudinal_stiffness")
+    if not (0 < ds <= 0.05 and -1 + ds <= slip <= 1 - ds):
+        raise ParameterError("slip", slip, f"-1 + ds <= s <= 1 - ds with 0 < ds = {ds} <= 0.05", "longitudinal_stiffness")
+    return (_fx_at(model, load, slip + ds) - _fx_at(model, load, slip - ds)) / (2.0 * ds)
+
+
 # --------------------------------------------------------------------------------------
 # Eqs. (1)-(2)
 # --------------------------------------------------------------------------------------
@@ -465,6 +484,8 @@ class BicycleModel:
         front, rear: :class:`CorneringStiffness` of one front / rear wheel.
         slip: operating slip s_0 (the common slip ratio driving straight).
         soil: the soil; effects: the contact-law effects used.
+        K_xf, K_xr: longitudinal slip stiffness ∂F_x/∂s of one front / rear wheel at s_0 [N]
+            (used only by the differential-slip extension, :attr:`differential_slip_factor`).
     """
 
     geometry: BicycleGeometry
@@ -474,6 +495,34 @@ class BicycleModel:
     soil: SoilParameters
     effects: object = None
     _contact: object = field(default=None, repr=False, compare=False)
+    K_xf: float = math.nan
+    K_xr: float = math.nan
+
+    @property
+    def differential_slip_factor(self) -> float:
+        """K_d [-]: the low-speed radius increase of a vehicle whose wheels all spin at one
+        rate (an extension beyond the seed, first order in the slip differences).
+
+        On a turn of radius R the inner and outer wheels of an axle (tread t) need rim
+        speeds differing by ±(t/2)/R; at one spin rate their slips differ by ∓(t/2)/R and
+        their drawbar pulls by ∓K_x (t/2)/R, a yaw moment M = −(K_xf + K_xr) t²/(2R) out of
+        the turn. The axles balance it with side forces ±M/L, i.e. slip angles
+        α_f = −M/(2 L C_f), α_r = M/(2 L C_r), and the kinematics δ_f − δ_r − α_f + α_r = L/R
+        give R = L (1 + K_d)/(δ_f − δ_r) with
+        K_d = (K_xf + K_xr) t² (1/C_f + 1/C_r) / (4 L²).
+        """
+        g = self.geometry
+        return (self.K_xf + self.K_xr) * g.tread ** 2 * (1.0 / self.C_f + 1.0 / self.C_r) / (4.0 * g.wheelbase ** 2)
+
+    def radius_equal_wheel_speeds(self, speed: float, delta_f: float, delta_r: float = 0.0) -> float:
+        """The differential-slip extension of eq. (1) [m]: ρ = ρ_kin (1 + K_s v² + K_d), ρ_kin
+        the exact kinematic radius (:func:`kinematic_turn`; its small-angle form makes this
+        L (1 + K_s v² + K_d)/(δ_f − δ_r)). See :attr:`differential_slip_factor`."""
+        ss = self.steady_state(speed, delta_f, delta_r)   # validates
+        if math.isinf(ss.radius):
+            return math.inf
+        kin = kinematic_turn(self.geometry, delta_f, delta_r).radius
+        return kin * (1.0 + self.stability_factor * speed * speed + self.differential_slip_factor)
 
     @property
     def C_f(self) -> float:
@@ -556,6 +605,8 @@ class BicycleModel:
                 "front_wheel": self.front.as_dict(), "rear_wheel": self.rear.as_dict(),
                 "C_f_N_per_rad": self.C_f, "C_r_N_per_rad": self.C_r,
                 "stability_factor_s2_per_m2": self.stability_factor,
+                "K_xf_N": self.K_xf, "K_xr_N": self.K_xr,
+                "differential_slip_factor_K_d": self.differential_slip_factor,
                 "character": "understeer" if self.stability_factor > 1e-9 else
                              "oversteer" if self.stability_factor < -1e-9 else "neutral"}
 
@@ -575,7 +626,10 @@ def bicycle_model(geometry: BicycleGeometry | None = None, soil="jfr2007", effec
         raise ParameterError("slip", slip, "-1 <= s <= 1", "bicycle_model")
     front = cornering_stiffness(model, w_f, slip, beta_ref)
     rear = cornering_stiffness(model, w_r, slip, beta_ref)
-    return BicycleModel(geometry, front, rear, float(slip), model.soil, effects, model)
+    ds = min(0.01, 0.5 * (1.0 - abs(slip)))
+    k_xf = longitudinal_stiffness(model, w_f, slip, ds)
+    k_xr = k_xf if w_r == w_f else longitudinal_stiffness(model, w_r, slip, ds)
+    return BicycleModel(geometry, front, rear, float(slip), model.soil, effects, model, k_xf, k_xr)
 
 
 # --------------------------------------------------------------------------------------

@@ -47,6 +47,10 @@ Where and why the models part (rover4, measured; see the tests for the tolerance
   must balance (+10.3 N m, :func:`yaw_moment_budget`), which needs slip angles: the
   all-wheel radius is 15–32 % larger than the kinematic one for δ = 5–30°, growing with
   the wheels' slip, independent of speed up to the drive limit (K_s v² < 1e-4 there);
+* a first-order extension of the bicycle model with that moment,
+  ρ = ρ_kin (1 + K_s v² + K_d), K_d = (K_xf + K_xr) t² (1/C_f + 1/C_r)/(4 L²)
+  (:attr:`rover_dyn.bicycle.BicycleModel.differential_slip_factor`, K_d = 0.148 here),
+  is within 0.4 % of the all-wheel radius at δ = 5° and −6.9 % at 20°;
 * the bicycle model has no such moment (one wheel per axle) and gives the kinematic
   radius at the seed's speed whatever the soil; the single track with the contact law
   per axle (:func:`rover_dyn.bicycle.simulate_nonlinear`) stays within 0.6 % of it;
@@ -352,6 +356,7 @@ def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s:
         "kinematic": {"radius_m": kin.radius, "small_angle_radius_L_over_delta_m": kin.small_angle_radius,
                       "body_slip_deg": math.degrees(kin.body_slip)},
         "bicycle_model": {**model.describe(), "speed_m_s": speed,
+                          "differential_slip_radius_m": model.radius_equal_wheel_speeds(speed, d_f, d_r),
                           "eq1_radius_m": ss.radius, "eq1_as_printed_radius_m":
                               bic.turning_radius_eq1_as_printed(geometry.wheelbase, d_f - d_r, speed, model.stability_factor),
                           "steady_body_slip_deg": math.degrees(ss.body_slip)},
@@ -364,6 +369,9 @@ def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s:
             "radius_error_of_bicycle_pct": 100.0 * _rel(r_bic, r_all) if math.isfinite(r_all) else None,
             "radius_all_wheel_over_kinematic": (r_all / kin.radius) if math.isfinite(kin.radius) and math.isfinite(r_all) else None,
             "mean_abs_wheel_slip_all_wheel": mean_abs_slip,
+            "radius_error_of_differential_slip_bicycle_pct": (
+                100.0 * _rel(model.radius_equal_wheel_speeds(speed, d_f, d_r), r_all)
+                if math.isfinite(r_all) and commands == "equal" else None),
         },
         "wheels_all_wheel": wheels,
         "yaw_moment_budget_all_wheel": yaw_moment_budget(traj, urdf, st),
@@ -389,6 +397,10 @@ def _explain(s: dict) -> str:
     ym = s.get("yaw_moment_budget_all_wheel", {})
     moment = (f" (yaw moment of the drawbar pulls {ym['drawbar_pull_Nm']:+.2f} N m, held by the side forces "
               f"{ym['side_force_Nm']:+.2f} N m and the wheel moments {ym['wheel_moments_Nm']:+.2f} N m)") if ym else ""
+    if c.get("radius_error_of_differential_slip_bicycle_pct") is not None:
+        parts.append(f"With the first-order differential-slip term K_d = "
+                     f"{s['bicycle_model']['differential_slip_factor_K_d']:.3f} the bicycle radius is "
+                     f"{s['bicycle_model']['differential_slip_radius_m']:.3f} m ({c['radius_error_of_differential_slip_bicycle_pct']:+.1f} %).")
     parts.append(f"The bicycle model lumps left and right wheels; with every wheel at one spin rate the inner and "
                  f"outer wheels of the all-wheel model must slip differently (steady mean slip: {slips}), and that "
                  f"differential drawbar pull is a yaw moment against the turn that no single track has{moment}; "
@@ -632,6 +644,12 @@ def steering_map(steer_deg=(5.0, 10.0, 20.0, 30.0), wheel_speeds=(0.2, 0.6, 2.0)
                     cell["bicycle"] = _cell_values(x[st], y[st], yaw[st], speed[st], yr[st], beta[st], kin.radius,
                                                    abs(model.slip))
                     cell["bicycle"]["eq1_radius_m"] = model.steady_state(model.vehicle_speed(w, d_f, d_r)[0], d_f, d_r).radius
+                    if commands == "equal":
+                        rd = model.radius_equal_wheel_speeds(model.vehicle_speed(w, d_f, d_r)[0], d_f, d_r)
+                        cell["bicycle"]["differential_slip_radius_m"] = rd
+                        ra = cell["all_wheel"].get("radius_m")
+                        if ra is not None and math.isfinite(ra) and math.isfinite(rd):
+                            cell["differential_slip_bicycle_radius_error_pct"] = 100 * _rel(rd, ra)
                     if single_track:
                         nt = bic.simulate_nonlinear(model, d_f, d_r, w, duration_s, 0.02)
                         x, y, yaw, speed, yr, beta = _bic_series(nt)
@@ -827,7 +845,10 @@ def plot_difference(result, soil, slope, path) -> None:
     fits = [f for f in result["fits"] if f["soil"] == soil and f["slope_deg"] == slope and "K_eff_s2_per_m2" in f]
     if fits:
         txt = "; ".join(f"δ={f['steer_deg']:g}°: K_eff={f['K_eff_s2_per_m2']:.3g}" for f in fits)
-        fig.text(0.5, 0.01, f"{txt}  |  bicycle K_s = {fits[0]['bicycle_K_s_s2_per_m2']:.3g} s²/m²", ha="center", fontsize=8)
+        kd = [c["differential_slip_bicycle_radius_error_pct"] for c in result["cells"]
+              if c["soil"] == soil and c["slope_deg"] == slope and c.get("differential_slip_bicycle_radius_error_pct") is not None]
+        extra = (f"  |  with the differential-slip term K_d: error {min(kd):+.1f} … {max(kd):+.1f} %") if kd else ""
+        fig.text(0.5, 0.01, f"{txt}  |  bicycle K_s = {fits[0]['bicycle_K_s_s2_per_m2']:.3g} s²/m²{extra}", ha="center", fontsize=8)
     fig.suptitle(f"where the bicycle model is wrong: {soil}, slope {slope:g}°, pattern {result['steer_pattern']}", fontsize=11)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     fig.savefig(path, dpi=110)

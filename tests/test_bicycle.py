@@ -291,3 +291,21 @@ def test_stability_factor_properties(m, l_f, l_r, c_f, c_r):
     # understeer exactly when the front saturates first: l_f C_f < l_r C_r
     if abs(l_f * c_f - l_r * c_r) > 1e-9 * (l_f * c_f + l_r * c_r):
         assert (k > 0) == (l_f * c_f < l_r * c_r)
+
+
+def test_differential_slip_factor(model, geom):
+    """K_d = (K_xf + K_xr) t^2 (1/C_f + 1/C_r) / (4 L^2) (first-order yaw moment of wheels
+    at one spin rate): K_x from the contact law is the slope of F_x in s; K_d scales as t^2."""
+    m = model.contact_model()
+    w = model.front.load
+    s0 = model.slip
+    k_fd = (bic._fx_at(m, w, s0 + 0.002) - bic._fx_at(m, w, s0 - 0.002)) / 0.004
+    assert model.K_xf == pytest.approx(k_fd, rel=0.01)          # ds = 0.01 vs 0.002: curvature of F_x(s)
+    kd = model.differential_slip_factor
+    assert kd == pytest.approx(2 * model.K_xf * 0.55 ** 2 * (2 / model.C_f) / (4 * 0.36), rel=1e-12)
+    narrow = bic.bicycle_model(geom.replace(tread=0.275), "jfr2007")
+    assert narrow.differential_slip_factor == pytest.approx(kd / 4, rel=1e-9)
+    d = math.radians(10)
+    kin = bic.kinematic_turn(geom, d, 0.0).radius
+    assert model.radius_equal_wheel_speeds(0.036, d) == pytest.approx(kin * (1 + kd), rel=1e-9)
+    assert model.radius_equal_wheel_speeds(0.036, d, d) == math.inf

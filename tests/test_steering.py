@@ -188,6 +188,12 @@ def test_difference_grows_with_slip(pattern, angles, tmp_path):
     assert all(np.diff(errs) > 0.5), errs      # strictly growing, by > 0.5 percentage points per step
     assert errs[0] > 5.0
     assert all(c["character"] == "understeer" for c in cells)
+    # the first-order differential-slip term K_d explains most of it: within 1.5 % at 5 deg
+    # (measured 0.4 %; neglected terms grow with delta and with the slips), and it is
+    # closer than the plain bicycle model in every cell
+    corrected = [abs(c["differential_slip_bicycle_radius_error_pct"]) for c in cells]
+    assert corrected[0] < 1.5
+    assert all(k < e for k, e in zip(corrected, errs))
 
 
 def test_steering_map_cli_small_grid(tmp_path, capsys):
