@@ -1028,9 +1028,10 @@ def _resolve_urdf(traj: Trajectory, urdf):
 
 # Run in a child process: meshcat's server, with its HTTP server bound to 127.0.0.1 only
 # (meshcat 0.3.2 itself listens on every interface) and ZeroMQ on a 127.0.0.1 port chosen
-# by the OS. Prints "ready <zmq_url> <web_url>" or "port-in-use <port>".
+# by the OS. Prints "ready <zmq_url> <web_url>" or "port-in-use <port>". It exits when the
+# Python process that started it is gone, even if that one was killed.
 _SERVER_SCRIPT = r"""
-import sys, zmq
+import os, sys, threading, time, zmq
 from meshcat.servers.zmqserver import ZMQWebSocketBridge
 
 class LocalBridge(ZMQWebSocketBridge):
@@ -1056,6 +1057,12 @@ class LocalBridge(ZMQWebSocketBridge):
         for a in animations:
             websocket.write_message(a, binary=True)
 
+def exit_with_parent(parent=os.getppid()):
+    while os.getppid() == parent:  # reparented: the Python that started us is gone
+        time.sleep(0.5)
+    os._exit(0)
+
+threading.Thread(target=exit_with_parent, daemon=True).start()
 port = int(sys.argv[1])
 try:
     bridge = LocalBridge(zmq_url="tcp://127.0.0.1:*", host="127.0.0.1", port=port)
@@ -1105,6 +1112,8 @@ class MeshcatServer:
                                      "meshcat server")
             status = self._start(chosen, timeout)
             if status == "ready":
+                import atexit
+                atexit.register(self.close)
                 return
             if port is not None:
                 raise ParameterError("port", port, f"a free TCP port on {LOCALHOST} (port {port} "

@@ -369,6 +369,28 @@ def test_a_taken_free_port_is_reported_and_another_picked(monkeypatch):
             server.close()
 
 
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/status") as fh:
+            return "\nState:\tZ" not in fh.read()  # a zombie has exited
+    except FileNotFoundError:
+        return False
+
+
+def test_server_exits_when_the_python_that_started_it_is_killed(tmp_path):
+    import subprocess
+    script = tmp_path / "killed.py"
+    script.write_text("import os\nfrom rover_dyn import viz\ns = viz.MeshcatServer()\n"
+                      "print(s.proc.pid, flush=True)\nos.kill(os.getpid(), 9)\n")
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True, timeout=60,
+                         cwd=str(ROVER4_URDF.parent.parent))
+    pid = int(out.stdout.split()[0])
+    deadline = time.monotonic() + 10
+    while _alive(pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert not _alive(pid), f"meshcat server {pid} outlived its parent"
+
+
 def test_port_is_validated():
     with pytest.raises(ParameterError, match="port"):
         viz.MeshcatServer(port=70000)
