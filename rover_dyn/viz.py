@@ -955,7 +955,7 @@ def replay_html(traj: Trajectory, urdf=None, terrain="meta", style: SceneStyle |
     vis = meshcat.Visualizer(window=recorder)
     scene = _Scene(vis, urdf, traj, terrain, style, compare)
     scene.draw()
-    vis.set_animation(scene.animation(fps), play=True, repetitions=0)
+    vis.set_animation(scene.animation(fps), play=True, repetitions=math.inf)  # loop (three.js: Infinity)
     if not show_rover:  # an empty-scene reference for tests: same scene, rover hidden
         vis["rover"].set_property("visible", False)
     html = vis.static_html()
@@ -1218,8 +1218,8 @@ class LiveView:
         slip ratios (W,), sinkages (W,) [m]."""
         self.scene.show_state(q, wheel_center, force, slip, sinkage)
 
-    def replay(self, fps: float = DEFAULT_FPS, repetitions: int = 0):
-        """Send the replay animation; the browser plays it (``repetitions=0``: loop)."""
+    def replay(self, fps: float = DEFAULT_FPS, repetitions: float = math.inf):
+        """Send the replay animation; the browser plays it (``repetitions``: how many times; inf loops)."""
         self.vis.set_animation(self.scene.animation(fps), play=True, repetitions=repetitions)
 
     def stream(self, speed: float = 1.0, fps: float = 30.0):

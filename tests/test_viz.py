@@ -92,7 +92,7 @@ def test_replay_of_13_s_writes_fast_with_60_fps_keyframes(viz_trajectory, tmp_pa
             np.testing.assert_array_equal(times, np.arange(781))
             assert values.size == 781 * width[track["type"]]
             assert np.all(np.isfinite(values))
-    assert anim["options"] == {"play": True, "repetitions": 0}
+    assert anim["options"] == {"play": True, "repetitions": math.inf}
 
 
 def test_replay_of_a_13_s_rollout_writes_in_well_under_the_rollout_time(tmp_path):

@@ -140,6 +140,39 @@ def test_html_replay_draws_the_rover_and_plays(browser, tmp_path):
         Image.fromarray(img).save(out)
 
 
+def _cli_screenshots(chromium, pages, tmp_path, size=(640, 480), budget_ms=3000):
+    """Screenshots by chromium's own one-shot mode (``--screenshot``, virtual time), one
+    process per page, run side by side; returns (H, W, 3) arrays."""
+    import subprocess
+    from PIL import Image
+
+    from conftest import CHROMIUM_FLAGS
+    procs, outs = [], []
+    for i, page in enumerate(pages):
+        out = tmp_path / f"cli{i}.png"
+        cmd = [chromium, *CHROMIUM_FLAGS, f"--user-data-dir={tmp_path / f'profile{i}'}",
+               f"--screenshot={out}", f"--window-size={size[0]},{size[1]}",
+               f"--virtual-time-budget={budget_ms}", page.as_uri()]
+        procs.append(subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE))
+        outs.append(out)
+    images = []
+    for proc, out in zip(procs, outs):
+        _, err = proc.communicate(timeout=120)
+        assert out.exists(), f"chromium wrote no screenshot (rc={proc.returncode}): {err[-2000:]}"
+        with Image.open(out) as im:
+            images.append(np.asarray(im.convert("RGB")))
+    return images
+
+
+def test_html_replay_screenshot_by_chromium_cli(chromium_path, viz_short_trajectory, tmp_path):
+    """The same check with chromium's --screenshot/--virtual-time-budget mode (no DevTools)."""
+    replay = viz.write_html(viz_short_trajectory, tmp_path / "replay.html")
+    empty = viz.write_html(viz_short_trajectory, tmp_path / "empty.html", show_rover=False)
+    img, empty_img = _cli_screenshots(chromium_path, [replay, empty], tmp_path)
+    changed = assert_rover_drawn(img, empty_img)
+    print(f"chromium --screenshot: {changed:.1%} of the rover region differs from the empty scene")
+
+
 def test_live_viewer_draws_the_rover(browser, viz_short_trajectory):
     """The live viewer at http://127.0.0.1:PORT/static/, fed through Pinocchio's
     MeshcatVisualizer; the empty scene is the same page after hiding the rover from Python."""
