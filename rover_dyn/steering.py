@@ -63,7 +63,6 @@ Where and why the models part (rover4, measured; see the tests for the tolerance
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time
@@ -823,33 +822,39 @@ def plot_maps(result, soil, slope, path) -> None:
 
 
 def plot_difference(result, soil, slope, path) -> None:
-    """Bicycle radius error (ρ_bicycle − ρ_all-wheel)/ρ_all-wheel [%], cells beyond the
-    threshold outlined, and the all-wheel classification."""
+    """Bicycle radius error (ρ_bicycle − ρ_all-wheel)/ρ_all-wheel [%] with the cells beyond
+    the threshold outlined; the same for the bicycle model with the differential-slip term
+    K_d (when the wheel commands are equal); the all-wheel classification ρ/ρ_kin."""
     plt = _plt()
     from matplotlib.patches import Rectangle
 
-    Z = _grid(result, soil, slope, None, "bicycle_radius_error_pct")
+    panels = [("bicycle_radius_error_pct", "bicycle (eqs. 1-2)")]
+    Zd = _grid(result, soil, slope, None, "differential_slip_bicycle_radius_error_pct")
+    if np.isfinite(Zd).any():
+        panels.append(("differential_slip_bicycle_radius_error_pct", "bicycle + differential slip K_d"))
     ratio = _grid(result, soil, slope, "all_wheel", "radius_over_kinematic")
     thr = result["threshold_pct"]
-    fig, axs = plt.subplots(1, 2, figsize=(12, 4.8))
-    lim = float(np.nanmax(np.abs(Z))) if np.isfinite(Z).any() else 1.0
-    _heat(axs[0], fig, Z, result, f"bicycle radius error [%] (outlined: |error| > {thr:g} %)", cmap="RdBu_r",
-          vmin=-lim, vmax=lim, fmt="{:+.1f}")
-    for i in range(Z.shape[0]):
-        for j in range(Z.shape[1]):
-            if np.isfinite(Z[i, j]) and abs(Z[i, j]) > thr:
-                axs[0].add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2.5, ec="k"))
-    _heat(axs[1], fig, ratio, result, "all-wheel ρ/ρ_kin (>1: understeer, <1: oversteer)", cmap="coolwarm",
+    fig, axs = plt.subplots(1, len(panels) + 1, figsize=(6 * (len(panels) + 1), 4.8))
+    Zs = [_grid(result, soil, slope, None, key) for key, _ in panels]
+    allz = np.concatenate([Z[np.isfinite(Z)] for Z in Zs])
+    lim = float(np.max(np.abs(allz))) if allz.size else 1.0
+    for ax, Z, (_, name) in zip(axs, Zs, panels):
+        _heat(ax, fig, Z, result, f"{name}: radius error [%]\n(outlined: |error| > {thr:g} %)", cmap="RdBu_r",
+              vmin=-lim, vmax=lim, fmt="{:+.1f}")
+        for i in range(Z.shape[0]):
+            for j in range(Z.shape[1]):
+                if np.isfinite(Z[i, j]) and abs(Z[i, j]) > thr:
+                    ax.add_patch(Rectangle((j - 0.5, i - 0.5), 1, 1, fill=False, lw=2.5, ec="k"))
+    _heat(axs[-1], fig, ratio, result, "all-wheel ρ/ρ_kin\n(>1: understeer, <1: oversteer)", cmap="coolwarm",
           vmin=min(0.8, float(np.nanmin(ratio)) if np.isfinite(ratio).any() else 0.8),
           vmax=max(1.2, float(np.nanmax(ratio)) if np.isfinite(ratio).any() else 1.2))
     fits = [f for f in result["fits"] if f["soil"] == soil and f["slope_deg"] == slope and "K_eff_s2_per_m2" in f]
     if fits:
         txt = "; ".join(f"δ={f['steer_deg']:g}°: K_eff={f['K_eff_s2_per_m2']:.3g}" for f in fits)
-        kd = [c["differential_slip_bicycle_radius_error_pct"] for c in result["cells"]
-              if c["soil"] == soil and c["slope_deg"] == slope and c.get("differential_slip_bicycle_radius_error_pct") is not None]
-        extra = (f"  |  with the differential-slip term K_d: error {min(kd):+.1f} … {max(kd):+.1f} %") if kd else ""
-        fig.text(0.5, 0.01, f"{txt}  |  bicycle K_s = {fits[0]['bicycle_K_s_s2_per_m2']:.3g} s²/m²{extra}", ha="center", fontsize=8)
-    fig.suptitle(f"where the bicycle model is wrong: {soil}, slope {slope:g}°, pattern {result['steer_pattern']}", fontsize=11)
+        fig.text(0.5, 0.01, f"fitted from the all-wheel radii, ρ = ρ_0 (1 + K_eff v²) [s²/m²]: {txt}  |  "
+                 f"bicycle K_s (eq. 2) = {fits[0]['bicycle_K_s_s2_per_m2']:.3g} s²/m²", ha="center", fontsize=8)
+    fig.suptitle(f"where the bicycle model is wrong: {soil}, slope {slope:g}°, pattern {result['steer_pattern']}, "
+                 f"{result.get('commands', 'equal')} wheel commands", fontsize=11)
     fig.tight_layout(rect=(0, 0.04, 1, 1))
     fig.savefig(path, dpi=110)
     plt.close(fig)

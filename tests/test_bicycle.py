@@ -7,9 +7,8 @@ import numpy as np
 import pytest
 
 from rover_dyn import bicycle as bic
-from rover_dyn.errors import ParameterError, RoverDynError, UnknownNameError
-from rover_dyn.terramechanics import ContactModel, quasi_static_sinkage, wheel_forces
-from rover_dyn.soil import soil_preset, wheel_preset
+from rover_dyn.errors import ParameterError, UnknownNameError
+from rover_dyn.terramechanics import quasi_static_sinkage, wheel_forces
 
 G = 9.81
 
