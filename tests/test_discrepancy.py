@@ -104,3 +104,15 @@ def test_unseen_effect_is_not_identifiable_and_not_named():
     assert cands["bulldozing"]["outcome"] == "not_identifiable"
     assert "bulldozing" in result["flags"]["not_identifiable"]
     assert result["added_effects"] == []
+
+
+def test_effect_missing_from_library_raises_a_flag_not_a_name():
+    """F_x loses a slip-independent 8 % of the load (a drag no library effect has): no
+    confident wrong name; the report says the discrepancy is not explained."""
+    data, _ = make_data([], baseline_effects=BASELINE, seed_soil=0, seed_noise=0)
+    data.channels["Fx_N"] = data.channels["Fx_N"] - 0.08 * data.load
+    ds = prepare(data, soil="jfr2007", wheel_radius=0.09, wheel_width=0.11)
+    result, _ = diagnose(ds, Config(baseline_effects=BASELINE))
+    assert result["added_effects"] == [], result["candidates"]
+    assert result["flags"].get("discrepancy_not_explained_by_library") is True
+    assert "Fx_N" in result["flags"]["residual_structure_remains"]

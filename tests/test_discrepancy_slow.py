@@ -51,3 +51,15 @@ def test_two_hidden_effects(pair):
 def test_lyasko_mismatch(seed):
     result, _ = run_case(["slip_sinkage"], seed=seed, sinkage_law="lyasko")
     assert result["added_effects"] == ["slip_sinkage"], result["candidates"]
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3, 4])
+def test_missing_from_library(seed):
+    from rover_dyn.discrepancy import Config, diagnose
+    from rover_dyn.discrepancy.data import prepare
+    from rover_dyn.discrepancy.synthetic import make_data
+    from test_discrepancy import BASELINE
+    data, _ = make_data([], baseline_effects=BASELINE, seed_soil=seed, seed_noise=seed)
+    data.channels["Fx_N"] = data.channels["Fx_N"] - 0.08 * data.load
+    result, _ = diagnose(prepare(data, soil="jfr2007", wheel_radius=0.09, wheel_width=0.11), Config(baseline_effects=BASELINE))
+    assert result["added_effects"] == [] and result["flags"].get("discrepancy_not_explained_by_library")

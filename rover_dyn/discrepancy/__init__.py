@@ -120,6 +120,12 @@ DEMO_RUNS = (
      dict(soil="cmu-sand", wheel_radius=0.058, wheel_width=0.050, slip_definition="total-travel",
           where=["slip>=-0.05", "slip_angle_deg<=45"],
           baseline_effects="rear_contact,stress_peak_shift", sinkage_offset=True)),
+    # one source = one soil, smooth and lugged wheel together: the contrast that can
+    # separate the grouser effect from the soil's shear modulus
+    ("roverdevkit_ding2011", "roverdevkit_single_wheel.csv",
+     dict(where={"source": "ding2011"}, baseline_effects="rear_contact,stress_peak_shift")),
+    ("roverdevkit_wang_han_2016", "roverdevkit_single_wheel.csv",
+     dict(where={"source": "wang_han_2016_kls1"}, baseline_effects="rear_contact,stress_peak_shift")),
     ("roverdevkit_smooth", "roverdevkit_single_wheel.csv",
      dict(where={"wheel_type": "smooth"}, baseline_effects="rear_contact,stress_peak_shift")),
     ("roverdevkit_lugged", "roverdevkit_single_wheel.csv",

@@ -22,8 +22,10 @@ with the same folds):
    every refitted candidate in >= 70 %.
 
 Before any refit each candidate is screened (:mod:`.candidates`): not identifiable
-(index < 0.1) -> never named; the refit covers the candidates with a score-test
-p < ``screen_p_max`` (at most ``refit_top``, by score). Ties: the best passing candidate
+(index < 0.1) -> never refitted, never named; the score test is reported. Every other
+candidate is added and refitted on the training rows; the cross-validation (the
+expensive part) runs only for those whose information criterion passes gate 1, since
+the others cannot be named whatever their out-of-fold error. Ties: the best passing candidate
 and the runner-up (also passing) are tied when their out-of-fold losses differ by less
 than one standard error (paired over conditions); the best is added to the model, the
 tie is reported with the shared family and what would separate them.
@@ -61,8 +63,6 @@ class Config:
     z_min: float = 3.0
     bootstrap_min: float = 0.7
     n_bootstrap: int = 200
-    screen_p_max: float = 0.01
-    refit_top: int = 3
     sinkage_offset: bool = False
     n_starts: int = 3
 
@@ -125,10 +125,21 @@ class Selector:
             out.append(xs)
         return out
 
-    def evaluate(self, spec: ModelSpec, starts) -> ModelEval:
+    def _ic(self, spec, full) -> float:
+        ic = sum(n * math.log(max(rss, 1e-300) / n) for rss, n in full.rss_channel.values() if n > 0)
+        return ic + spec.k * math.log(full.m)
+
+    def refit_only(self, spec: ModelSpec, starts) -> ModelEval:
+        """Fit on the training rows without cross-validation (enough to apply the
+        information-criterion and parameter gates)."""
+        full = fit(self.pred, spec, self.train, starts)
+        return ModelEval(spec, full, None, float("nan"), {}, np.array([]), np.array([]), self._ic(spec, full))
+
+    def evaluate(self, spec: ModelSpec, starts, full=None) -> ModelEval:
         import time
         t0 = time.perf_counter()
-        full = fit(self.pred, spec, self.train, starts)
+        if full is None:
+            full = fit(self.pred, spec, self.train, starts)
         oof = np.full((self.train.size, len(self.ds.channels)), np.nan)
         for f in self.folds:
             tr = self.train[self.fold != f]
@@ -139,9 +150,8 @@ class Selector:
         ch_err = {c: _rms(oof[:, i]) for i, c in enumerate(self.ds.channels)}
         z2 = np.where(np.isfinite(oof), oof**2, 0.0).sum(axis=1)
         cond_loss = np.bincount(self.cond_of_train, weights=z2, minlength=self.cond_ids.size)
-        ic = sum(n * math.log(max(rss, 1e-300) / n) for rss, n in full.rss_channel.values() if n > 0)
-        ic += spec.k * math.log(full.m)
-        return ModelEval(spec, full, oof, _rms(oof), ch_err, fold_err, cond_loss, ic, time.perf_counter() - t0)
+        return ModelEval(spec, full, oof, _rms(oof), ch_err, fold_err, cond_loss, self._ic(spec, full),
+                         time.perf_counter() - t0)
 
     # -- gates ---------------------------------------------------------------------------
     def gates(self, cur: ModelEval, cand: ModelEval, effect: str) -> dict:
@@ -150,6 +160,11 @@ class Selector:
         d_ic = cur.ic - cand.ic
         g["information_criterion"] = {"passed": d_ic >= cfg.ic_min, "value": d_ic,
                                       "text": f"BIC improves by {d_ic:.1f} (needs >= {cfg.ic_min:g})"}
+        if cand.oof is None:
+            g["cross_validation"] = {"passed": False, "value": None,
+                                     "text": "not cross-validated: it cannot pass the information criterion"}
+            self._parameter_gate(g, cand, effect)
+            return g
         drop = 1.0 - cand.error / cur.error
         g["out_of_fold"] = {"passed": drop >= cfg.oof_drop_min, "value": drop,
                             "text": f"out-of-fold error {cur.error:.3g} -> {cand.error:.3g} ({100 * drop:+.1f} % drop, needs >= {100 * cfg.oof_drop_min:g} %)"}
@@ -176,6 +191,11 @@ class Selector:
                if worst else "") + (f"own channels {', '.join(f'{c} {-100 * v:+.1f} %' for c, v in own_drop.items())}"
                                     if own_drop else "none of its own channels is measured")
         g["channels"] = {"passed": ok_rise and ok_own, "value": rises, "text": txt}
+        self._parameter_gate(g, cand, effect)
+        return g
+
+    def _parameter_gate(self, g, cand, effect):
+        cfg = self.cfg
         idx = [j for j, p in enumerate(cand.spec.params) if p.effect == effect]
         x = cand.fit.x[idx]
         null = np.array([cand.spec.params[j].null for j in idx])
@@ -199,7 +219,6 @@ class Selector:
                           "text": f"{zs}; largest |z| {z_max:.1f} (needs >= {cfg.z_min:g})"
                                   + (f", joint Wald {wald:.1f} (needs >= {need_w:.1f})" if k > 1 else "")
                                   + (f"; at a bound: {', '.join(at_bound)}" if at_bound else "")}
-        return g
 
     def bootstrap(self, evals: dict, cur: ModelEval, family) -> float:
         rng = np.random.default_rng(self.cfg.seed + 12345)
@@ -232,13 +251,18 @@ class Selector:
             scr = screen(self.pred, cur.spec, cur.fit, self.train, cands)
             look = lookalike_matrix(scr)
             ranked = sorted(cands, key=lambda e: -scr[e].score)
-            to_fit = [e for e in ranked if scr[e].identifiable and scr[e].score_p < cfg.screen_p_max][: cfg.refit_top]
-            evals, gates, entries = {}, {}, {}
+            to_fit = [e for e in ranked if scr[e].identifiable]
+            evals, refits, gates, entries = {}, {}, {}, {}
             for e in to_fit:
                 spec_e = cur.spec.with_effect(e, ds.groups)
-                evals[e] = self.evaluate(spec_e, self.starts(spec_e, cur.spec, cur.fit.x))
-                gates[e] = self.gates(cur, evals[e], e)
-            passing = [e for e in to_fit if all(v["passed"] for v in gates[e].values())]
+                ref = self.refit_only(spec_e, self.starts(spec_e, cur.spec, cur.fit.x))
+                if cur.ic - ref.ic >= cfg.ic_min:  # only then can it pass: cross-validate
+                    evals[e] = self.evaluate(spec_e, None, full=ref.fit)
+                    gates[e] = self.gates(cur, evals[e], e)
+                else:
+                    refits[e] = ref
+                    gates[e] = self.gates(cur, ref, e)
+            passing = [e for e in evals if all(v["passed"] for v in gates[e].values())]
             passing.sort(key=lambda e: evals[e].error)
             chosen, tie, stab = None, None, None
             if passing:
@@ -267,9 +291,9 @@ class Selector:
                 ent = {"name": e, "step": step + 1, "identifiability": s.identifiability,
                        "score": s.score, "score_dof": s.score_dof, "score_p": s.score_p,
                        "signature_channels": {c: round(v, 3) for c, v in s.channel_share.items()}}
-                if e in evals:
-                    ev = evals[e]
-                    ent.update(out_of_fold_error=ev.error, out_of_fold_error_current=cur.error,
+                if e in evals or e in refits:
+                    ev = evals.get(e) or refits[e]
+                    ent.update(out_of_fold_error=ev.error if e in evals else None, out_of_fold_error_current=cur.error,
                                delta_ic=cur.ic - ev.ic,
                                parameters={p.name: {"value": float(ev.fit.x[j]), "se": float(ev.fit.se[j])}
                                            for j, p in enumerate(ev.spec.params) if p.effect == e},
@@ -307,10 +331,6 @@ class Selector:
                 return "not_identifiable", "no signature in the measured channels (the data cannot see it)"
             return "not_identifiable", (f"not identifiable with this data: identifiability index {s.identifiability:.3f} < 0.1 "
                                         "(the soil parameters absorb its signature)")
-        if e not in evals:
-            if s.score_p >= self.cfg.screen_p_max:
-                return "screened_out", f"no evidence in the residuals: score test p = {s.score_p:.2g} (refit needs p < {self.cfg.screen_p_max:g})"
-            return "not_refitted", f"outside the top {self.cfg.refit_top} by score"
         failed = [k for k, v in gates[e].items() if not v["passed"]]
         if failed:
             return "failed_gates", "; ".join(f"{k}: {gates[e][k]['text']}" for k in failed)

@@ -88,6 +88,10 @@ def diagnose(ds: Dataset, config: Config) -> tuple[dict, dict]:
     else:
         conclusion = ("a discrepancy remains but no library effect passes every gate: "
                       "the missing physics is probably not in the library")
+    if flags.get("calibration_at_bounds"):
+        conclusion += ("; the calibration ran into the bounds of " + ", ".join(flags["calibration_at_bounds"])
+                       + " (the baseline's form cannot reach the data there: every candidate is judged against a "
+                       "distorted baseline)")
     candidates = []
     for e, ent in run["leaderboard"].items():
         candidates.append({"name": e, "score": ent["score"], "score_p": ent["score_p"],
