@@ -3,7 +3,9 @@ ABA (the rollout's step) against the same step with a dense mass-matrix solve (C
 Cholesky, SpaceDyn's approach), measured in the same process, plus the per-stage split
 (kinematics, contact law, fext + ABA, integration) and the cost per wheel.
 
-Method: each case runs the seed's manoeuvre (δ = 15° front steering, ω = 0.4 rad/s on
+Wall-clock steps/s are what a user sees; on a shared machine they depend on the load, so
+the CPU time of the process (``time.process_time``) is reported beside them
+(``cpu_steps_per_s``). Method: each case runs the seed's manoeuvre (δ = 15° front steering, ω = 0.4 rad/s on
 jfr2007) for a warm-up second, then ``repeats`` timed runs of ``steps`` steps from the same
 state; the median is reported. One greppable line per case:
 
@@ -54,16 +56,19 @@ def _system(urdf: str, dense: bool):
 
 def time_rollout(system, q, v, dt: float, steps: int, repeats: int) -> dict:
     """Median steps/s over ``repeats`` runs of ``steps`` steps from (q, v)."""
-    rates = []
+    rates, cpu_rates = [], []
     integral = system.controller.integral.copy()
     for _ in range(repeats):
         system.controller.integral[:] = integral
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         rollout.run(system, q, v, 0.0, steps * dt, dt)
         rates.append(steps / (time.perf_counter() - t0))
+        cpu_rates.append(steps / (time.process_time() - c0))
     med = statistics.median(rates)
+    cpu = statistics.median(cpu_rates)
     return {"steps_per_s": med, "rtf": med * dt, "us_per_step": 1e6 / med,
-            "spread_steps_per_s": [min(rates), max(rates)]}
+            "spread_steps_per_s": [min(rates), max(rates)],
+            "cpu_steps_per_s": cpu, "cpu_us_per_step": 1e6 / cpu}
 
 
 def stage_split(system, q, v, dt: float, steps: int) -> dict:
@@ -140,7 +145,7 @@ def run_benchmark(steps: int = 3000, repeats: int = 5, models=MODELS, dt: float 
             if verbose:
                 print(f"bench-rollout model={case['model']} solver={solver} wheels={system.W} nv={system.nv} "
                       f"steps_per_s={timing['steps_per_s']:.0f} rtf={timing['rtf']:.1f} "
-                      f"us_per_step={timing['us_per_step']:.1f} "
+                      f"us_per_step={timing['us_per_step']:.1f} cpu_steps_per_s={timing['cpu_steps_per_s']:.0f} "
                       + " ".join(f"{k}_us={val:.1f}" for k, val in split.items()), flush=True)
     if out is not None:
         out = Path(out)

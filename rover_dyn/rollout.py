@@ -286,6 +286,34 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
                     dQ_dq[r, c] -= bq * G[3, c]
 
 
+@numba.njit(cache=True)
+def _wheel_stage(Hs, Hp, parent_of, J, v, support, axle_l, center_l, radius, t_kind, t_par, t_grid,
+                 has_contact, p, u, wq, v_eps, c_z, v_low,
+                 P, C, VX, VY, OM, VN, H, AXLE, Fc, Mc, S, B, Fw, Mw, f_wheel, f_parent):
+    """Steps 2-4 in one compiled call: :func:`_wheel_kinematics`, the contact law,
+    :func:`_wrench_to_fext`. Returns (code, low_speed): code 0, −1 (non-finite) or 1 + k
+    (wheel k buried); low_speed if a loaded wheel moves slower than v_low."""
+    code = _wheel_kinematics(Hs, J, v, support, axle_l, center_l, radius, t_kind, t_par, t_grid,
+                             P, C, VX, VY, OM, VN, H, AXLE)
+    if code != 0:
+        return code, False
+    if has_contact:
+        _wrench_batch(p, VX, VY, OM, H, u, wq, v_eps, Fc, Mc, S, B)
+    else:
+        for k in range(VX.shape[0]):
+            S[k] = 0.0
+            B[k] = 0.0
+            for e in range(3):
+                Fc[k, e] = 0.0
+                Mc[k, e] = 0.0
+    _wrench_to_fext(Hs, Hp, parent_of, P, C, AXLE, Fc, Mc, VN, H, c_z if has_contact else 0.0,
+                    Fw, Mw, f_wheel, f_parent)
+    low = False
+    if has_contact:
+        low = _low_speed(VX, OM, radius, H, v_low)
+    return code, low
+
+
 # --------------------------------------------------------------------------------------
 # The system: q, v, t -> a (and its linearisation)
 # --------------------------------------------------------------------------------------
@@ -361,7 +389,11 @@ class RoverSystem:
         self.tau = np.zeros(self.nv)
         self._placements = [self.data.oMi[j] for j in self.jids]
         self._parent_placements = [self.data.oMi[j] for j in self.parent_ids]
-        self._p = contact.params if contact is not None else None
+        self._has_contact = contact is not None
+        self._p = contact.params if contact is not None else np.zeros(1)
+        self._nodes = contact.nodes if contact is not None else np.zeros(1)
+        self._weights = contact.weights if contact is not None else np.zeros(1)
+        self.low_speed = False
 
     # ---------------- step 1: inputs
     def joint_torques(self, q, v, t):
@@ -373,37 +405,43 @@ class RoverSystem:
     # ---------------- steps 2-4
     def wheel_wrenches(self, q, v) -> None:
         """Kinematics, contact frames, contact law, fext (fills the work arrays)."""
-        model, data = self.model, self.data
-        pin.computeJointJacobians(model, data, q)
+        data = self.data
+        pin.computeJointJacobians(self.model, data, q)
         self.J = J = np.array(data.J)  # world Jacobian (copy: later calls reuse data.J)
-        Hs = self.Hs
+        Hs, Hp = self.Hs, self.Hp
         for k, placement in enumerate(self._placements):  # references into data.oMi
             Hs[k] = placement.homogeneous
         for k, placement in enumerate(self._parent_placements):
-            self.Hp[k] = placement.homogeneous
-        code = _wheel_kinematics(Hs, J, v, self.support, self.axle_l, self.center_l, self.radius,
-                                 self.t_kind, self.t_par, self.t_grid, self.centers, self.frames,
-                                 self.VX, self.VY, self.OM, self.VN, self.sinkage, self.axles)
+            Hp[k] = placement.homogeneous
+        if _wrench_batch is not None:
+            code, self.low_speed = _wheel_stage(
+                Hs, Hp, self.parent_of, J, v, self.support, self.axle_l, self.center_l, self.radius,
+                self.t_kind, self.t_par, self.t_grid, self._has_contact, self._p, self._nodes, self._weights,
+                self.v_eps, self.c_z, 20.0 * self.v_eps, self.centers, self.frames, self.VX, self.VY, self.OM,
+                self.VN, self.sinkage, self.axles, self.Fc, self.Mc, self.slip, self.slip_angle,
+                self.force_world, self.moment_world, self.f_local, self.f_parent)
+        else:  # pragma: no cover - the contact law's compiled batch moved: public API, slower
+            code = _wheel_kinematics(Hs, J, v, self.support, self.axle_l, self.center_l, self.radius,
+                                     self.t_kind, self.t_par, self.t_grid, self.centers, self.frames,
+                                     self.VX, self.VY, self.OM, self.VN, self.sinkage, self.axles)
+            if code == 0 and self._has_contact:
+                wheel_contact(self.contact, self.VX, self.VY, self.OM, self.sinkage, self.v_eps,
+                              out=(self.Fc, self.Mc, self.slip, self.slip_angle))
+            elif code == 0:
+                self.Fc[:] = self.Mc[:] = 0.0
+                self.slip[:] = self.slip_angle[:] = 0.0
+            if code == 0:
+                _wrench_to_fext(Hs, Hp, self.parent_of, self.centers, self.frames, self.axles, self.Fc, self.Mc,
+                                self.VN, self.sinkage, self.c_z if self._has_contact else 0.0, self.force_world,
+                                self.moment_world, self.f_local, self.f_parent)
+                self.low_speed = self._has_contact and _low_speed(self.VX, self.OM, self.radius, self.sinkage,
+                                                                  20.0 * self.v_eps)
         if code != 0:
             if code < 0:
                 raise DivergenceError("non-finite wheel kinematics (state blew up)")
             k = code - 1
             raise DivergenceError(f"wheel {self.vehicle.wheels[k].name} buried: sinkage h = {self.sinkage[k]:.4g} m "
                                   f">= r = {self.radius[k]} m")
-        if self.contact is None:
-            self.Fc[:] = 0.0
-            self.Mc[:] = 0.0
-            self.slip[:] = 0.0
-            self.slip_angle[:] = 0.0
-        elif _wrench_batch is not None:
-            _wrench_batch(self._p, self.VX, self.VY, self.OM, self.sinkage, self.contact.nodes, self.contact.weights,
-                          self.v_eps, self.Fc, self.Mc, self.slip, self.slip_angle)
-        else:  # pragma: no cover
-            wheel_contact(self.contact, self.VX, self.VY, self.OM, self.sinkage, self.v_eps,
-                          out=(self.Fc, self.Mc, self.slip, self.slip_angle))
-        c_z = self.c_z if self.contact is not None else 0.0
-        _wrench_to_fext(Hs, self.Hp, self.parent_of, self.centers, self.frames, self.axles, self.Fc, self.Mc,
-                        self.VN, self.sinkage, c_z, self.force_world, self.moment_world, self.f_local, self.f_parent)
         fl, fp = self.f_local, self.f_parent
         for k, f in enumerate(self._fext_refs):
             f.vector = fl[k]
@@ -436,7 +474,7 @@ class RoverSystem:
         while a wheel is in the low-speed regularisation zone, where the Jacobian changes
         fast). A lagged Jacobian keeps the step consistent (first order) and stable as long
         as it changes slowly (a W-method)."""
-        low_speed = self.contact is not None and _low_speed(self.VX, self.OM, self.radius, self.sinkage, 20.0 * self.v_eps)
+        low_speed = self.low_speed
         if self._S is None or self._S_dt != dt or self._S_age >= (1 if low_speed else refresh_every):
             self._S = _implicit_operator(self.stiff_velocity_jacobian(q), dt)
             self._S_dt = dt
