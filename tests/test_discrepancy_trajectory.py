@@ -73,3 +73,25 @@ def test_cli_and_bad_log(tmp_path, log_with_bulldozing, capsys):
     out2 = tmp_path / "rep2"
     assert cli.main(["diagnose-trajectory", str(bad), "--urdf", URDF, "--out", str(out2)]) == 2
     assert not out2.exists()
+
+
+def test_calibration_prior_from_single_wheel_report(tmp_path):
+    """The test-bed calibration (soil + named effects) becomes the rover-level prior."""
+    import math
+    from rover_dyn.discrepancy.trajectory import calibration_from_report
+    from rover_dyn.soil import WheelParameters
+    rep = {"baseline_effects": ["rear_contact"], "added_effects": ["slip_sinkage", "grouser"],
+           "final_fit": {"soil_first_group": {"c_Pa": 900.0, "phi_deg": 33.0, "k_c": 1000.0, "k_phi": 9e5, "n": 1.1,
+                                              "k_x0_m": 0.03},
+                         "effect_parameters": {"slip_sinkage": {"registry": {"n1": 0.3}},
+                                               "grouser": {"registry": {"grouser_height": 0.004}}}}}
+    path = tmp_path / "report.json"
+    path.write_text(json.dumps(rep))
+    soil, wheel, effects = calibration_from_report(path, "jfr2007", WheelParameters(0.09, 0.11))
+    assert effects == {"rear_contact", "slip_sinkage", "grouser"}
+    assert soil.c == 900.0 and soil.phi == pytest.approx(math.radians(33.0)) and soil.n1 == 0.3
+    assert wheel.grouser_height == 0.004 and wheel.grouser_shear_factor == 1.0
+    bad = tmp_path / "bad.json"
+    bad.write_text("{}")
+    with pytest.raises(DataError, match="not a single-wheel diagnosis report"):
+        calibration_from_report(bad, "jfr2007")

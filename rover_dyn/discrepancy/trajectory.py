@@ -265,6 +265,38 @@ class Shooter:
         return np.array([q[0], q[1], math.atan2(2 * (qw * qz + qx * qy), 1 - 2 * (qy * qy + qz * qz))])
 
 
+def calibration_from_report(path, soil, wheel=None):
+    """(soil, wheel, effects) of the final model of a single-wheel ``report.json``: the
+    test-bed calibration used as the prior of the rover-level diagnosis (an effect named
+    on the test bed is then exactly the effect that is simulated)."""
+    import json as _json
+    from ..soil import soil_preset
+    try:
+        rep = _json.loads(Path(path).read_text())
+        fit = rep["final_fit"]
+        sg = fit["soil_first_group"]
+    except (OSError, ValueError, KeyError) as exc:
+        raise DataError(f"{path}: not a single-wheel diagnosis report ({exc})") from None
+    soil = soil_preset(soil) if isinstance(soil, str) else soil
+    ch = dict(c=sg["c_Pa"], phi=math.radians(sg["phi_deg"]), k_c=sg["k_c"], k_phi=sg["k_phi"], n=sg["n"],
+              k_x0=sg["k_x0_m"], k_y0=soil.k_y0 * sg["k_x0_m"] / soil.k_x0)
+    w_ch = {}
+    for eff, d in fit["effect_parameters"].items():
+        reg = d["registry"]
+        for k in ("bulldozing_scale", "lam", "a1", "n1", "k_x1", "k_y1"):
+            if k in reg:
+                ch[k] = reg[k]
+        if "k_y0_minus_k_x0" in reg:
+            ch["k_y0"] = ch["k_x0"] + reg["k_y0_minus_k_x0"]
+        if "grouser_height" in reg:
+            w_ch.update(grouser_height=reg["grouser_height"], grouser_shear_factor=1.0)
+    soil = soil.replace(**ch)
+    if wheel is not None and w_ch:
+        wheel = wheel.replace(**w_ch)
+    effects = frozenset(rep["baseline_effects"]) | frozenset(rep["added_effects"])
+    return soil, wheel, effects
+
+
 def pose_noise(log: TrajectoryLog) -> tuple[np.ndarray, str]:
     """Noise std of (x, y, yaw) from the log: robust difference-based estimate along time."""
     pose = log.pose.copy()
@@ -460,12 +492,21 @@ def run_cli(args) -> int:
     from .workflow import _jsonable
     vehicle = load_vehicle(args.urdf)
     log = load_log(args.log, vehicle)
+    soil, base, wheel = args.soil, args.baseline_effects, None
+    if args.calibration:
+        from ..soil import WheelParameters
+        w0 = vehicle.wheels[0]
+        soil, wheel, base = calibration_from_report(args.calibration, args.soil,
+                                                    WheelParameters(radius=w0.radius, width=w0.width, name="urdf wheel"))
+        if args.baseline_effects:
+            base = parse_effects(args.baseline_effects)
     cands = [c.strip() for c in args.candidates.split(",")] if args.candidates else None
     grid = tuple(float(g) for g in args.grid.split(","))
     noise = tuple(float(v) for v in args.pose_noise.split(",")) if args.pose_noise else None
-    res = diagnose_trajectory(log, vehicle, soil=args.soil, baseline_effects=args.baseline_effects, candidates=cands,
+    res = diagnose_trajectory(log, vehicle, soil=soil, baseline_effects=base, candidates=cands,
                               grid=grid, noise=noise, dt=args.dt, segment_s=args.segment_s, preroll_s=args.preroll_s,
-                              sample_s=args.sample_s, max_segments=args.max_segments)
+                              sample_s=args.sample_s, max_segments=args.max_segments, wheel=wheel,
+                              integrator=args.integrator)
     res = _jsonable(res)
     if args.out:
         write_trajectory_reports(res, args.out)
@@ -486,7 +527,11 @@ def register_cli(subparsers) -> None:
     p.add_argument("log", help="CSV: t_s, x_m, y_m, yaw_rad, omega_<wheel>_rad_s (or wheel_speed_rad_s), steer_<joint>_deg (or steer_deg)")
     p.add_argument("--urdf", default="urdf/rover4.urdf")
     p.add_argument("--soil", default="jfr2007", help="soil preset (the test-bed calibration)")
-    p.add_argument("--baseline-effects", default="")
+    p.add_argument("--baseline-effects", default="",
+                   help="effects on in the baseline (default: none, or those of --calibration)")
+    p.add_argument("--calibration", metavar="REPORT.json",
+                   help="single-wheel diagnosis report: its calibrated soil and final effects are the prior")
+    p.add_argument("--integrator", default="semi_implicit")
     p.add_argument("--candidates", help="restrict the candidate effects (comma-separated)")
     p.add_argument("--grid", default="0.5,1.0", help="multiples of each effect's typical parameters to try")
     p.add_argument("--pose-noise", help="sigma_x,sigma_y,sigma_yaw [m, m, rad] (default: estimated from the log)")
