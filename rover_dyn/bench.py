@@ -16,11 +16,13 @@ checks the targets and writes the outputs):
   (4 ... 32) on generated chassis whose tree depth grows, with fitted growth exponents.
 
 Method: warm-up first (numba compiled, the rover moving), then repeats; the median is
-reported with its spread (min-max). The process is pinned to one core
-(``os.sched_setaffinity``, the idlest one) for the run and the report says which.
+reported with its spread (min-max) and the fastest repeat. The process is pinned to one
+core (``os.sched_setaffinity``, the idlest one) and OpenBLAS limited to one thread for the
+run; the report says so.
 
 Outputs in ``--out DIR``: ``results.json`` (everything, with the environment header),
-``<suite>.csv`` (one row per case), ``report.md``, ``scaling.png``, ``stages.png``.
+``wheel.csv``, ``rollout.csv``, ``accuracy.csv``, ``scaling.csv`` (one row per case),
+``report.md``, ``scaling.png``, ``stages.png``, ``generated_urdf/`` (the scaling chassis).
 """
 from __future__ import annotations
 
@@ -597,13 +599,18 @@ def run_suites(suites, quick: bool = False, out=None, verbose: bool = True, comm
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
+        by_tag: dict = {}  # one CSV per kind of case (the rollout suite also gives accuracy cases)
         for name in suites:
-            write_csv(out / f"{name}.csv", results[name]["cases"])
+            for c in results[name]["cases"]:
+                by_tag.setdefault(c["suite"], []).append(c)
+        for tag, cases in by_tag.items():
+            write_csv(out / f"{tag}.csv", cases)
+        results["csv"] = [f"{tag}.csv" for tag in by_tag]
         results["plots"] = write_plots(out, results)
         _atomic_write(out / "results.json", json.dumps(_jsonable(results), indent=2))
         write_report(out / "report.md", results)
         if verbose:
-            print(f"# bench: wrote {out}/results.json, report.md, " + ", ".join(f"{n}.csv" for n in suites)
+            print(f"# bench: wrote {out}/results.json, report.md, " + ", ".join(results["csv"])
                   + (", " + ", ".join(results["plots"]) if results["plots"] else "") + f" in {results['wall_s']:.1f} s",
                   flush=True)
     return results
@@ -614,7 +621,7 @@ def register_cli(subparsers) -> None:
         "bench", help="benchmarks: speed, accuracy and scaling against baselines in the same run",
         description="Run the benchmarks (wheel: contact law; rollout: steps/s, stage split, integrator accuracy; "
                     "scaling: cost per step against wheels). One 'BENCH ...' line per case on stdout; with --out, "
-                    "results.json, <suite>.csv, report.md and plots.")
+                    "results.json, one CSV per kind of case, report.md and plots.")
     p.add_argument("suite", nargs="?", default="all", choices=(*SUITES, "all"), help="which benchmark (default: all)")
     p.add_argument("--quick", action="store_true", help="fewer repeats and shorter runs (all: under 2 minutes)")
     p.add_argument("--out", default=None, help="output directory for JSON, CSV, report and plots")

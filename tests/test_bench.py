@@ -89,11 +89,12 @@ def test_json_is_complete(quick_run):
 def test_csv_per_suite(quick_run):
     _, out, _, _ = quick_run
     r = json.loads((out / "results.json").read_text())
-    for suite in bench.SUITES:
-        with open(out / f"{suite}.csv", newline="") as fh:
+    cases = [c for s in bench.SUITES for c in r[s]["cases"]]
+    for tag in ("wheel", "rollout", "accuracy", "scaling"):
+        with open(out / f"{tag}.csv", newline="") as fh:
             rows = list(csv.DictReader(fh))
-        assert len(rows) == len(r[suite]["cases"]) > 0
-        assert rows[0]["suite"]
+        assert len(rows) == sum(c["suite"] == tag for c in cases) > 0
+        assert {row["suite"] for row in rows} == {tag}
     with open(out / "wheel.csv", newline="") as fh:
         row = next(csv.DictReader(fh))
     assert float(row["evals_per_s"]) > 0 and row["impl"] in ("numba", "numba_wrench", "numpy")
