@@ -87,7 +87,8 @@ def run(quick: bool = False, emit=None) -> dict:
     model = ContactModel(soil, wheel)
     ref_model = ContactModel(soil, wheel, n_nodes=REFERENCE_NODES)
     r = wheel.radius
-    min_time, repeats = (0.03, 3) if quick else (0.2, 7)
+    # many short repeats: on a shared machine some of them run uncontended (the fastest repeat)
+    min_time, repeats = (0.01, 5) if quick else (0.03, 15)
     cases = []
     for batch in BATCHES:
         s, beta, h = law_inputs(batch, r)
@@ -110,7 +111,7 @@ def run(quick: bool = False, emit=None) -> dict:
             else:  # columns Fx Fy Fu Fs Fz T Mx Mz
                 err, err_med = force_error(value, ref_law, [0, 1, 4], [5, 6, 7], r)
             # NumPy is ~100x slower: fewer repeats keep the run short without changing the median much
-            t = measure(fn, min_time=min_time, repeats=repeats if impl != "numpy" else max(3, repeats // 2))
+            t = measure(fn, min_time=min_time, repeats=repeats if impl != "numpy" else max(3, repeats // 3))
             med = t["median_s"]
             case = {"suite": "wheel", "keys": {"batch": batch, "impl": impl},
                     "metrics": {"evals_per_s": batch / med, "us_per_call": 1e6 * med,
