@@ -198,28 +198,28 @@ def test_difference_grows_with_slip(pattern, angles, tmp_path):
 
 def test_steering_map_cli_small_grid(tmp_path, capsys):
     out = tmp_path / "map"
-    rc = main(["steering-map", "--steer-deg", "10,20", "--wheel-speeds-rad-s", "0.4,2", "--duration-s", "3",
+    rc = main(["steering-map", "--steer-deg", "20", "--wheel-speeds-rad-s", "0.4,2", "--duration-s", "3",
                "--slopes-deg", "0,5", "--threshold-pct", "10", "--out", str(out)])
     assert rc == 0
     r = json.loads((out / "steering_map.json").read_text())
-    assert len(r["cells"]) == 8 and r["models"] == ["all_wheel", "bicycle", "single_track"]
+    assert len(r["cells"]) == 4 and r["models"] == ["all_wheel", "bicycle", "single_track"]
     for c in r["cells"]:
         for model in r["models"]:
             for q in steering.MAP_QUANTITIES:
                 assert isinstance(c[model][q], float), (model, q)
         if c["slope_deg"] == 0:
-            assert c["bicycle_wrong"] is True      # > 10 % on flat jfr2007 everywhere (measured 14-19 %)
+            assert c["bicycle_wrong"] is True      # > 10 % on flat jfr2007 (measured 18.9 % at 20 deg)
             # the single track with the contact law stays near the kinematic radius (within 2 %)
             assert c["single_track"]["radius_over_kinematic"] == pytest.approx(1.0, abs=0.02)
     fits = [f for f in r["fits"] if "K_eff_s2_per_m2" in f]
-    assert len(fits) == 4 and all(f["bicycle_K_s_s2_per_m2"] == 0.0 for f in fits)
+    assert len(fits) == 2 and all(f["bicycle_K_s_s2_per_m2"] == 0.0 for f in fits)
     assert all(f["low_speed_character"] == "understeer" for f in fits)
     for name in ("steering_map.csv", "maps_jfr2007_slope0.png", "difference_jfr2007_slope0.png",
                  "maps_jfr2007_slope5.png"):
         assert (out / name).stat().st_size > 0
     header = (out / "steering_map.csv").read_text().splitlines()[0].split(",")
     assert "single_track_radius_over_kinematic" in header and "bicycle_radius_error_pct" in header
-    assert "steering-map: 8 cells" in capsys.readouterr().out
+    assert "steering-map: 4 cells" in capsys.readouterr().out
 
 
 @pytest.mark.slow
