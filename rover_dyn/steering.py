@@ -303,7 +303,9 @@ def steer_experiment(soil="jfr2007", steer_deg: float = 20.0, wheel_speed_rad_s:
     """The seed's experiment (V.C): constant ω and δ for ``duration_s``; all-wheel model vs
     bicycle model (and the single track with the contact law). ``commands``: "equal" (every
     wheel at ω and the pattern's δ, as in the seed) or "kinematic" (Ackermann angles and
-    each wheel's rolling rate about the kinematic centre, CoM speed r ω). ``effects``: the
+    each wheel's rolling rate about the kinematic centre, CoM speed r ω). ``terrain``: the
+    all-wheel model's terrain (e.g. "slope:8"); the bicycle models are flat-ground models
+    and ignore it. ``effects``: the
     contact-law effects of both models (None: all on; see ``rover_dyn.terramechanics.EFFECTS``)."""
     from .rollout import simulate
 
