@@ -19,8 +19,8 @@ Two measurements per size and solver:
 * ``what=fd``: the forward dynamics alone at a state on the ground with the soil wrenches in
   ``fext``: ``pin.aba`` against ``dynamics.dense_solve`` (the baseline of the step) and its
   parts (CRBA, non-linear effects, Jᵀ f, Cholesky), and against ``dense_lean``, the leanest
-  dense solve Pinocchio allows (CRBA, one RNEA with fext for C − Jᵀ f, Cholesky without
-  input checks): the O(n) against O(n³) comparison without the baseline's Python loop.
+  dense solve Pinocchio allows (CRBA, one RNEA with fext for C − Jᵀ f, LAPACK's Cholesky
+  dpotrf/dpotrs called directly): the O(n) against O(n³) comparison without the baseline's Python loop.
 
 Growth exponent p: least-squares slope of log(cost) against log(wheels) over all sizes, of
 the median (``exponent_*``) and of the fastest repeat (``exponent_*_best``, less sensitive to
@@ -39,7 +39,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-from scipy.linalg import cho_factor, cho_solve
+from scipy.linalg import cho_factor, cho_solve, lapack
 
 from rover_dyn import rollout
 from rover_dyn.bench import bench_line, fit_exponent, load_benchmark, measure, spread_percent
@@ -163,11 +163,9 @@ def fd_timings(urdf: Path, min_time: float, repeats: int) -> dict:
     rel = float(np.abs(a_aba - a_dense).max() / max(np.abs(a_aba).max(), 1e-12))
     zero = np.zeros(model.nv)
 
-    def dense_lean():  # the same dense solve with Jᵀf folded into one RNEA call, no input checks
-        H = pin.crba(model, data, q)
-        H = np.triu(H) + np.triu(H, 1).T
-        return cho_solve(cho_factor(H, check_finite=False), tau - pin.rnea(model, data, q, v, zero, fext),
-                         check_finite=False)
+    def dense_lean():  # the same dense solve: Jᵀf folded into one RNEA call, LAPACK Cholesky called directly
+        U, _ = lapack.dpotrf(pin.crba(model, data, q), lower=False)  # CRBA fills the upper triangle
+        return lapack.dpotrs(U, tau - pin.rnea(model, data, q, v, zero, fext), lower=False)[0]
 
     rel_lean = float(np.abs(a_aba - dense_lean()).max() / max(np.abs(a_aba).max(), 1e-12))
     t_aba = measure(lambda: pin.aba(model, data, q, v, tau, fext), min_time, repeats)
