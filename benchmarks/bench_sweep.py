@@ -14,10 +14,14 @@ each wall time includes everything the user waits for (worker start-up, rollouts
 SQLite transaction per run), not the end report. Before timing, a 2-run sweep warms the
 caches (numba's on-disk cache, the OS page cache) and starts the fork server the local
 worker processes are forked from (a CLI call pays that once, about 1-3 s). With ``repeats`` > 1 the median is
-reported. Parallel efficiency = rate(N) / (N rate(local-1)). The tables of every case
-are compared: they must be identical (bit for bit). One greppable line per case:
+reported. Parallel efficiency = rate(N) / (N rate(local-1)). Beside it, from the CPU
+time each run's thread used: ``cpu_s_per_run`` and ``busy`` = total CPU / (N wall), the
+share of the workers' wall time spent computing (below 1: overhead, or other load on
+the cores: the 1-minute load average is printed too). The tables of every case are
+compared (without the code-version column, printed on its own): they must be identical,
+bit for bit. One greppable line per case:
 
-    bench-sweep case=local-2 workers=2 runs=200 wall_s=... runs_per_min=... efficiency=... identical=True
+    bench-sweep case=local-2 workers=2 runs=200 wall_s=... runs_per_min=... efficiency=... busy=... identical=True
 
 Usage: ``python benchmarks/bench_sweep.py`` (200 runs of 5 s: about 10 minutes on two
 cores) or ``python benchmarks/bench_sweep.py --quick`` (10 runs of 1 s); results as JSON
@@ -105,6 +109,16 @@ class LocalDaskCluster:
                 os.killpg(p.pid, signal.SIGKILL)
 
 
+def _cpu_seconds(out_dir) -> float:
+    import sqlite3
+
+    conn = sqlite3.connect(Path(out_dir) / "sweep.sqlite")
+    try:
+        return float(conn.execute("SELECT total(cpu_s) FROM runs").fetchone()[0])
+    finally:
+        conn.close()
+
+
 def _versions() -> dict:
     import dask
     import numpy
@@ -148,17 +162,25 @@ def run_benchmark(n: int = 200, duration_s: float = 5.0, dt: float = 0.01, integ
                 cases.append((f"dask-{workers}", {"scheduler": cluster.address}))
             tables = {}
             for name, kwargs in cases:
-                walls = []
+                walls, cpus, loads = [], [], []
                 for r in range(repeats):
                     d = tmp / f"{name}-{r}"
                     t0 = time.perf_counter()
                     summary = run_sweep(spec, d, progress=False, report=False, **kwargs)
                     walls.append(time.perf_counter() - t0)
+                    loads.append(os.getloadavg()[0])
+                    cpus.append(_cpu_seconds(d))
                     tables.setdefault(name, read_table(d))
                 wall = statistics.median(walls)
-                case = {"case": name, "workers": kwargs.get("workers", workers), "runs": summary.n_runs,
+                n_workers = kwargs.get("workers", workers)
+                case = {"case": name, "workers": n_workers, "runs": summary.n_runs,
                         "failed": summary.failed, "wall_s": wall, "walls_s": walls,
-                        "runs_per_min": 60.0 * summary.n_runs / wall}
+                        "runs_per_min": 60.0 * summary.n_runs / wall,
+                        "cpu_s_per_run": statistics.median(cpus) / summary.n_runs,
+                        # share of the workers' time spent computing runs (1: no overhead,
+                        # no other load on the cores)
+                        "busy_fraction": statistics.median(cpus) / (n_workers * wall),
+                        "loadavg_1min_after": loads}
                 results["cases"].append(case)
         finally:
             if cluster:
@@ -168,13 +190,20 @@ def run_benchmark(n: int = 200, duration_s: float = 5.0, dt: float = 0.01, integ
     for case in results["cases"]:
         case["speedup"] = case["runs_per_min"] / base["runs_per_min"]
         case["efficiency"] = case["speedup"] / case["workers"]
-        case["identical"] = tables[case["case"]] == reference
-        case["rows_differing"] = sum(a != b for a, b in zip(tables[case["case"]], reference))
-        case["code_versions"] = sorted({row[4] for row in tables[case["case"]]})  # the version column
+        table = tables[case["case"]]
+        # compare the results without the version column (index 4), reported on its own
+        case["rows_differing"] = sum(a[:4] + a[5:] != b[:4] + b[5:] for a, b in zip(table, reference))
+        case["identical"] = len(table) == len(reference) and case["rows_differing"] == 0
+        case["code_versions"] = sorted({row[4] for row in table})
         echo(f"bench-sweep case={case['case']} workers={case['workers']} runs={case['runs']} "
              f"failed={case['failed']} wall_s={case['wall_s']:.2f} runs_per_min={case['runs_per_min']:.1f} "
-             f"speedup={case['speedup']:.2f} efficiency={case['efficiency']:.2f} identical={case['identical']}"
-             + ("" if case["identical"] else f" rows_differing={case['rows_differing']} code={case['code_versions']}"))
+             f"speedup={case['speedup']:.2f} efficiency={case['efficiency']:.2f} "
+             f"cpu_s_per_run={case['cpu_s_per_run']:.3f} busy={case['busy_fraction']:.2f} "
+             f"load={case['loadavg_1min_after'][0]:.1f} identical={case['identical']} code={','.join(case['code_versions'])}"
+             + ("" if case["identical"] else f" rows_differing={case['rows_differing']}"))
+    if len({v for c in results["cases"] for v in c["code_versions"]}) > 1:
+        echo("bench-sweep WARNING: the rover_dyn sources changed during the benchmark; "
+             "tables computed by different code need not be identical")
     if out:
         out = Path(out)
         out.parent.mkdir(parents=True, exist_ok=True)

@@ -77,3 +77,49 @@ def test_bad_scenarios_fail_before_any_run(tmp_path, changes, text):
         run_sweep(path, tmp_path / "out", workers=0, progress=False, report=False)
     assert text in str(info.value)
     assert not (tmp_path / "out" / "sweep.sqlite").exists()
+
+
+def test_drive_energy_estimate_matches_the_motor_torques():
+    """energy_J (soil moments about the axles, quasi-steady) against the integral of the
+    controller's own drive torques times the joint rates, on a steady straight drive."""
+    import numpy as np
+
+    from rover_dyn import rollout
+    from rover_dyn.sweep import metrics
+    from rover_dyn.sweep.runner import build_scenario, wheel_state_at_samples
+    from rover_dyn.trajectory import Trajectory
+
+    scenario = build_scenario({"urdf": str(ROOT / "urdf" / "rover4.urdf"), "soil": "jfr2007",
+                               "duration_s": 2.0, "dt": 0.002, "settle_s": 0.5}, {"steer_deg": 0.0})
+    system, steer = rollout.build_system(scenario)
+    q, v = rollout.initial_state(system, scenario, steer)
+    q, v, _ = rollout.run(system, q, v, -0.5, 0.5, scenario.dt)      # settle
+    drive = system.drive_v
+
+    class Recorder:  # the controller's torque and the joint rate at every step's evaluation
+        def __init__(self):
+            self.t, self.q, self.v, self.tau = [], [], [], []
+
+        def record(self, system, t, q, v):
+            self.t.append(t)
+            self.q.append(q.copy())
+            self.v.append(v.copy())
+            self.tau.append(system.controller.tau[drive].copy())  # of the last evaluation
+
+    rec = Recorder()
+    rollout.run(system, q, v, 0.0, scenario.duration_s, scenario.dt, record_every=1, recorder=rec)
+    t, V, tau = np.array(rec.t), np.array(rec.v), np.array(rec.tau)
+    steady = t > 0.5
+    exact = metrics.energy_used(t[steady], tau[steady], V[steady][:, drive])
+    n = len(t)
+    traj = Trajectory(t=t, q=np.array(rec.q), v=V, wheel_names=system.vehicle.wheel_names,
+                              slip=np.zeros((n, system.W)), slip_angle=np.zeros((n, system.W)),
+                              sinkage=np.zeros((n, system.W)), wrench=np.zeros((n, system.W, 6)),
+                              wheel_center=np.zeros((n, system.W, 3)))
+    traj = wheel_state_at_samples(traj, scenario)
+    part = Trajectory(**{**traj.__dict__, **{k: getattr(traj, k)[steady] for k in
+                                 ("t", "q", "v", "slip", "slip_angle", "sinkage", "wrench", "wheel_center")}})
+    estimate = metrics.energy_from_wrenches(part, system.vehicle)
+    assert exact > 0.5
+    print(f"drive energy: motor torques {exact:.4f} J, estimate from soil moments {estimate:.4f} J")
+    assert estimate == pytest.approx(exact, rel=0.02)

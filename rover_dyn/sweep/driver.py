@@ -6,6 +6,10 @@ engine, record each as it finishes, then report.
 
 Resuming is running the same call again: runs with a row are skipped (failed ones too,
 unless ``retry_failed``), the others run.
+
+From a script, guard the call with ``if __name__ == "__main__":``: local worker processes
+start by importing the main module (multiprocessing's forkserver method), as with any
+``concurrent.futures.ProcessPoolExecutor``.
 """
 from __future__ import annotations
 

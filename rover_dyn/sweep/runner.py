@@ -199,10 +199,11 @@ def execute(runner_path: str, runner_options: dict, run_index: int, base: dict, 
     """Run one run with the named runner and return its result record; never raises.
 
     The record: ``run_index``, ``status`` ('ok' or 'failed'), ``metrics`` (a dict) or
-    ``error_type``, ``error_message`` and ``traceback``, ``wall_s``, ``worker``, ``version``
+    ``error_type``, ``error_message`` and ``traceback``, ``wall_s``, ``cpu_s`` (CPU time of
+    the thread that ran it), ``worker``, ``version``
     (:func:`code_version`).
     """
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.thread_time()
     record = {"run_index": run_index, "worker": _worker_name(), "version": code_version()}
     try:
         runner = resolve_runner(runner_path)
@@ -212,6 +213,7 @@ def execute(runner_path: str, runner_options: dict, run_index: int, base: dict, 
         record.update(status="failed", error_type=type(exc).__name__, error_message=str(exc),
                       traceback=traceback.format_exc()[-_TRACEBACK_LIMIT:])
     record["wall_s"] = time.perf_counter() - start
+    record["cpu_s"] = time.thread_time() - cpu_start
     return record
 
 

@@ -72,7 +72,7 @@ _DISTRIBUTIONS = {
 }
 # Column names of the results table that parameters and metrics may not take.
 RESERVED_COLUMNS = ("run_index", "status", "error_type", "error_message", "traceback",
-                    "wall_s", "worker", "finished_at", "version")
+                    "wall_s", "cpu_s", "worker", "finished_at", "version")
 
 
 class SpecError(ParameterError):

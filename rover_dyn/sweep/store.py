@@ -6,7 +6,7 @@
   and git commit that created the sweep, the creation time, the schema version;
 * ``runs``: one row per *finished* run (``status`` 'ok' or 'failed'), keyed by
   ``run_index``, with a column per varied parameter and per metric (named exactly as in
-  the spec), the error type, message and traceback of a failed run, its wall time, the
+  the spec), the error type, message and traceback of a failed run, its wall and CPU time, the
   worker that ran it, the time it finished and the version of the code that ran it
   (``<package version>+<hash of the rover_dyn sources>``, see
   :func:`rover_dyn.sweep.runner.code_version`).
@@ -32,9 +32,9 @@ SCHEMA_VERSION = 1
 DB_NAME = "sweep.sqlite"
 # Columns of `runs` before the parameters and metrics.
 BOOK_COLUMNS = ("run_index", "status", "error_type", "error_message", "traceback",
-                "wall_s", "worker", "finished_at", "version")
+                "wall_s", "cpu_s", "worker", "finished_at", "version")
 # Columns that depend on where and when a run ran, not on what it computed.
-CIRCUMSTANCE_COLUMNS = ("wall_s", "worker", "finished_at", "traceback")
+CIRCUMSTANCE_COLUMNS = ("wall_s", "cpu_s", "worker", "finished_at", "traceback")
 
 
 class SweepDirectoryError(RoverDynError):
@@ -104,7 +104,7 @@ class SweepStore:
                     ["run_index INTEGER PRIMARY KEY",
                      "status TEXT NOT NULL CHECK (status IN ('ok', 'failed'))",
                      "error_type TEXT", "error_message TEXT", "traceback TEXT",
-                     "wall_s REAL", "worker TEXT", "finished_at TEXT NOT NULL", "version TEXT NOT NULL"]
+                     "wall_s REAL", "cpu_s REAL", "worker TEXT", "finished_at TEXT NOT NULL", "version TEXT NOT NULL"]
                     + [_quote(p) for p in parameters] + [_quote(m) for m in metrics])
                 meta = {
                     "schema_version": str(SCHEMA_VERSION),
@@ -162,6 +162,7 @@ class SweepStore:
             "error_message": result.get("error_message"),
             "traceback": result.get("traceback"),
             "wall_s": result.get("wall_s"),
+            "cpu_s": result.get("cpu_s"),
             "worker": result.get("worker"),
             "finished_at": _now(),
             "version": result.get("version") or package_version(),   # of the code that ran it
