@@ -128,3 +128,29 @@ def test_helpers():
     assert bench.bench_line(case) == "BENCH wheel batch=4 impl=numba evals_per_s=1.500e+06 err=1.000e-05"
     with bench.one_core() as info:
         assert "pinned" in info
+
+
+def test_generated_trains_load_with_growing_depth(tmp_path):
+    """The scaling chassis: W wheels found by the naming convention, nv = 6 + 2W + (W - 4),
+    tree depth growing by 2 per trailer, rover4's mass per wheel."""
+    scaling = bench.load_benchmark("bench_scaling")
+    from rover_dyn.vehicle import load_vehicle
+
+    paths = scaling.write_trains(tmp_path, (4, 6, 16))
+    depths = []
+    for w, path in paths.items():
+        v = load_vehicle(path)
+        assert len(v.wheels) == w and len(v.steer_joints) == w
+        assert v.model.nv == 6 + 2 * w + (w - 4)
+        assert v.mass / w == pytest.approx(35.0 / 4, rel=1e-6)
+        depths.append(scaling.tree_depth(v.model))
+    assert depths == [2, 4, 14]
+    with pytest.raises(ValueError, match="even number"):
+        scaling.train_urdf(5)
+
+
+def test_blas_threads_restored():
+    with bench.blas_single_thread() as before:
+        pass
+    with bench.blas_single_thread() as again:
+        assert again == before  # the previous thread counts were put back
