@@ -37,7 +37,7 @@ SPEC = {
                "soil.phi_deg": {"dist": "normal", "mean": 37, "std": 2}},
     "metrics": ["final_x_m", "final_y_m", "final_yaw_deg", "turning_radius_m", "mean_slip", "stuck"],
     "runner": "rover_dyn.sweep.runner:synthetic_run",
-    "runner_options": {"sleep_s": 0.0},
+    "runner_options": {"sleep_s": 0.02},   # enough that both workers get runs
 }
 
 

@@ -120,8 +120,8 @@ def test_another_spec_in_the_same_directory_is_refused(tmp_path):
 
 
 def test_local_processes_equal_in_process_bit_for_bit(tmp_path):
-    run_sweep(spec(), tmp_path / "a", workers=0, progress=False, report=False)
-    run_sweep(spec(), tmp_path / "b", workers=2, progress=False, report=False)
+    run_sweep(spec(0.02), tmp_path / "a", workers=0, progress=False, report=False)
+    run_sweep(spec(0.02), tmp_path / "b", workers=2, progress=False, report=False)  # 20 ms: both get work
     a, b = read_table(tmp_path / "a"), read_table(tmp_path / "b")
     assert a == b and len(a) == 24
     workers = {r[0] for r in db(tmp_path / "b").execute("SELECT worker FROM runs")}
