@@ -56,7 +56,11 @@ def test_one_greppable_line_per_case(quick_run):
 
 def test_json_is_complete(quick_run):
     _, out, _, _ = quick_run
-    r = json.loads((out / "results.json").read_text())
+
+    def no_nan(name):
+        raise AssertionError(f"results.json holds {name}: not valid JSON")
+
+    r = json.loads((out / "results.json").read_text(), parse_constant=no_nan)
     env = r["environment"]
     assert env["cpu"] and env["date"] and set(env["versions"]) >= {"numpy", "numba", "pinocchio", "python", "rover_dyn"}
     assert "pinned" in r["affinity"]
