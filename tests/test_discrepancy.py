@@ -116,3 +116,20 @@ def test_effect_missing_from_library_raises_a_flag_not_a_name():
     assert result["added_effects"] == [], result["candidates"]
     assert result["flags"].get("discrepancy_not_explained_by_library") is True
     assert "Fx_N" in result["flags"]["residual_structure_remains"]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_lookalike_without_separating_channels_is_right_or_a_tie(seed):
+    """stress_peak_shift planted, only F_x and T measured (no sinkage): its declared
+    look-alike slip_sinkage can explain the same data. Allowed: the right name, or a tie
+    that contains it; never a confident wrong name. (seed 1 comes out as a tie.)"""
+    data, _ = make_data(["stress_peak_shift"], baseline_effects=(), seed_soil=seed, seed_noise=seed,
+                        channels=("Fx_N", "T_Nm"))
+    ds = prepare(data, soil="jfr2007", wheel_radius=0.09, wheel_width=0.11)
+    result, _ = diagnose(ds, Config(baseline_effects=frozenset(), seed=seed))
+    family = set(result["added_effects"]) | {t["tied_with"] for t in result["ties"]}
+    assert "stress_peak_shift" in family, result["candidates"]
+    if result["added_effects"] != ["stress_peak_shift"]:
+        assert result["ties"] and result["ties"][0]["declared_lookalikes"]
+        outcomes = {d["name"]: d["outcome"] for d in result["candidates"]}
+        assert outcomes["stress_peak_shift"] == "tied"

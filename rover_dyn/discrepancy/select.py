@@ -300,7 +300,15 @@ class Selector:
                                gates={k: {"passed": bool(v["passed"]), "text": v["text"]} for k, v in gates[e].items()})
                 ent["outcome"], ent["why"] = self._why(e, s, evals, gates, chosen, tie, to_fit, ranked)
                 entries[e] = ent
-                leaderboard[e] = ent  # the latest step where it was considered
+                prev = leaderboard.get(e)
+                ent["history"] = (prev["history"] if prev else []) + [
+                    {"step": step + 1, "outcome": ent["outcome"], "why": ent["why"]}]
+                leaderboard[e] = ent  # the latest step where it was considered ...
+                tied_before = [h for h in ent["history"][:-1] if h["outcome"] == "tied"]
+                if tied_before and ent["outcome"] != "named":  # ... but a tie is never forgotten
+                    h = tied_before[-1]
+                    ent["outcome"] = "tied"
+                    ent["why"] = f"step {h['step']}: {h['why']}; step {step + 1}: {ent['history'][-1]['why']}"
             step_rec = {"step": step + 1, "current_effects": sorted(cur.spec.effects),
                         "current_out_of_fold_error": cur.error, "candidates": [entries[e] for e in ranked],
                         "lookalike_cosines": {k: round(v, 3) for k, v in look.items()}, "named": chosen,
@@ -331,11 +339,13 @@ class Selector:
                 return "not_identifiable", "no signature in the measured channels (the data cannot see it)"
             return "not_identifiable", (f"not identifiable with this data: identifiability index {s.identifiability:.3f} < 0.1 "
                                         "(the soil parameters absorb its signature)")
+        if tie and e == tie["tied_with"]:  # judged with the family (its own bootstrap is shared)
+            return "tied", (f"tied with {tie['named']} (out-of-fold loss within one standard error"
+                            + (", a declared look-alike" if tie["declared_lookalikes"] else "")
+                            + f"); to separate them: {tie['separate_by']}")
         failed = [k for k, v in gates[e].items() if not v["passed"]]
         if failed:
             return "failed_gates", "; ".join(f"{k}: {gates[e][k]['text']}" for k in failed)
-        if tie and e == tie["tied_with"]:
-            return "tied", f"tied with {tie['named']} (out-of-fold loss within one standard error)"
         return "lost", f"passed the gates but {chosen} fits better out of fold"
 
 
