@@ -14,7 +14,7 @@ Methods:
   A_v^stiff = H⁻¹ (∂τ_motor/∂v + ∂Q_soil/∂v) holds the slip forces' velocity Jacobian (wheel
   spin, longitudinal and lateral slip: the stiff modes of the wheel-model notes,
   "Stiffness"), the vertical damper and the motor damping. S is a lagged Jacobian
-  (refreshed every 10 steps, and every step at low wheel speed): a W-method, first order
+  (refreshed every 20 ms of simulated time, and every step at low wheel speed): a W-method, first order
   whatever the Jacobian, and costing one (nv, nv) mat-vec per step between refreshes.
   The vertical soil *stiffness* stays explicit (ω_n dt ≈ 0.1 at 1 ms).
 * ``rk4`` (order 4): classical Runge–Kutta in the Munthe-Kaas form (stages in the tangent

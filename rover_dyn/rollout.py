@@ -50,6 +50,9 @@ from .vehicle import Vehicle, load_vehicle
 
 #: Vertical contact damping [N s/m] (the authors' rover code, see the wheel-model notes).
 VERTICAL_DAMPING = 2500.0
+#: Simulated time between refreshes of the semi-implicit operator S = (I - dt A_v)^-1 [s]
+#: (20 steps at dt = 1 ms; every step at low wheel speed).
+REFRESH_INTERVAL_S = 0.02
 
 try:  # the contact law's compiled batch (fast path: no per-call validation)
     from .terramechanics.slip import V_EPS, _wrench_batch
@@ -287,12 +290,46 @@ def _soil_jacobians(J, support, P, C, p, VX, VY, OM, H, Fz_damped, radius, u, wq
 
 
 @numba.njit(cache=True)
-def _wheel_stage(Hs, Hp, parent_of, J, v, support, axle_l, center_l, radius, t_kind, t_par, t_grid,
-                 has_contact, p, u, wq, v_eps, c_z, v_low,
+def _parents_from_wheels(Hs, q, drive_q, drive_geo, parent_of, Hp):
+    """Parent-joint placements from the wheel-joint placements: oMi = oMp · X0 · Rot(a, θ), so
+    oMp = oMi · Rot(a, θ)ᵀ · X0⁻¹ (one matrix product per wheel instead of a Pinocchio
+    access per parent). drive_geo[k] = (axis a (3), X0 rotation row-major (9), X0 translation
+    (3), nq of the joint (1)); θ from q (nq = 2: cos, sin)."""
+    for k in range(Hs.shape[0]):
+        g = drive_geo[k]
+        a0 = g[0]; a1 = g[1]; a2 = g[2]
+        iq = drive_q[k]
+        if g[15] == 2.0:
+            c = q[iq]; sn = q[iq + 1]
+        else:
+            c = math.cos(q[iq]); sn = math.sin(q[iq])
+        t = 1.0 - c
+        # Rot(a, θ) (Rodrigues)
+        r00 = c + a0 * a0 * t; r01 = a0 * a1 * t - a2 * sn; r02 = a0 * a2 * t + a1 * sn
+        r10 = a1 * a0 * t + a2 * sn; r11 = c + a1 * a1 * t; r12 = a1 * a2 * t - a0 * sn
+        r20 = a2 * a0 * t - a1 * sn; r21 = a2 * a1 * t + a0 * sn; r22 = c + a2 * a2 * t
+        ip = parent_of[k]
+        for i in range(3):
+            # row i of R_wheel · Rot^T
+            m0 = Hs[k, i, 0] * r00 + Hs[k, i, 1] * r01 + Hs[k, i, 2] * r02
+            m1 = Hs[k, i, 0] * r10 + Hs[k, i, 1] * r11 + Hs[k, i, 2] * r12
+            m2 = Hs[k, i, 0] * r20 + Hs[k, i, 1] * r21 + Hs[k, i, 2] * r22
+            # times X0 rotation transposed: (M R0^T)[i, j] = sum_l M[i, l] R0[j, l]
+            for j in range(3):
+                Hp[ip, i, j] = m0 * g[3 + 3 * j] + m1 * g[4 + 3 * j] + m2 * g[5 + 3 * j]
+        for i in range(3):
+            Hp[ip, i, 3] = Hs[k, i, 3] - (Hp[ip, i, 0] * g[12] + Hp[ip, i, 1] * g[13] + Hp[ip, i, 2] * g[14])
+        Hp[ip, 3, 0] = 0.0; Hp[ip, 3, 1] = 0.0; Hp[ip, 3, 2] = 0.0; Hp[ip, 3, 3] = 1.0
+
+
+@numba.njit(cache=True)
+def _wheel_stage(Hs, Hp, parent_of, q, drive_q, drive_geo, J, v, support, axle_l, center_l, radius,
+                 t_kind, t_par, t_grid, has_contact, p, u, wq, v_eps, c_z, v_low,
                  P, C, VX, VY, OM, VN, H, AXLE, Fc, Mc, S, B, Fw, Mw, f_wheel, f_parent):
     """Steps 2-4 in one compiled call: :func:`_wheel_kinematics`, the contact law,
     :func:`_wrench_to_fext`. Returns (code, low_speed): code 0, −1 (non-finite) or 1 + k
     (wheel k buried); low_speed if a loaded wheel moves slower than v_low."""
+    _parents_from_wheels(Hs, q, drive_q, drive_geo, parent_of, Hp)
     code = _wheel_kinematics(Hs, J, v, support, axle_l, center_l, radius, t_kind, t_par, t_grid,
                              P, C, VX, VY, OM, VN, H, AXLE)
     if code != 0:
@@ -366,6 +403,8 @@ class RoverSystem:
         self.t_kind, self.t_par, self.t_grid = kernel_spec(self.terrain)
         self._S = None
         self._S_dt = None
+        #: steps between refreshes of the semi-implicit operator (None: REFRESH_INTERVAL_S / dt)
+        self.refresh_every = None
         self._S_age = 0
         self.jacobian_refreshes = 0
         # preallocated work arrays
@@ -380,6 +419,13 @@ class RoverSystem:
         self.parent_ids = sorted(set(parents))
         self.parent_of = np.array([self.parent_ids.index(p) for p in parents], dtype=np.int64)
         self.Hp = np.zeros((len(self.parent_ids), 4, 4))
+        self.drive_q = np.array([self.model.joints[j].idx_q for j in self.jids], dtype=np.int64)
+        geo = []
+        for w, j in zip(wheels, self.jids):
+            X0 = self.model.jointPlacements[j]
+            geo.append(np.concatenate([w.axis_local, X0.rotation.reshape(-1), X0.translation,
+                                       [float(self.model.joints[j].nq)]]))
+        self.drive_geo = np.array(geo)
         self.f_parent = np.zeros((len(self.parent_ids), 6))
         self.fext = pin.StdVec_Force()
         for _ in range(self.model.njoints):
@@ -411,16 +457,16 @@ class RoverSystem:
         Hs, Hp = self.Hs, self.Hp
         for k, placement in enumerate(self._placements):  # references into data.oMi
             Hs[k] = placement.homogeneous
-        for k, placement in enumerate(self._parent_placements):
-            Hp[k] = placement.homogeneous
-        if _wrench_batch is not None:
+        if _wrench_batch is not None:  # parents' placements derived inside the kernel
             code, self.low_speed = _wheel_stage(
-                Hs, Hp, self.parent_of, J, v, self.support, self.axle_l, self.center_l, self.radius,
+                Hs, Hp, self.parent_of, q, self.drive_q, self.drive_geo, J, v, self.support, self.axle_l, self.center_l, self.radius,
                 self.t_kind, self.t_par, self.t_grid, self._has_contact, self._p, self._nodes, self._weights,
                 self.v_eps, self.c_z, 20.0 * self.v_eps, self.centers, self.frames, self.VX, self.VY, self.OM,
                 self.VN, self.sinkage, self.axles, self.Fc, self.Mc, self.slip, self.slip_angle,
                 self.force_world, self.moment_world, self.f_local, self.f_parent)
         else:  # pragma: no cover - the contact law's compiled batch moved: public API, slower
+            for k, placement in enumerate(self._parent_placements):
+                Hp[k] = placement.homogeneous
             code = _wheel_kinematics(Hs, J, v, self.support, self.axle_l, self.center_l, self.radius,
                                      self.t_kind, self.t_par, self.t_grid, self.centers, self.frames,
                                      self.VX, self.VY, self.OM, self.VN, self.sinkage, self.axles)
@@ -469,12 +515,15 @@ class RoverSystem:
         pin.computeMinverse(model, data, q)
         return _sym_upper_matmul(data.Minv, dQ_dv)
 
-    def velocity_operator(self, q, v, t, dt: float, refresh_every: int = 10) -> np.ndarray:
-        """S = (I − dt A_v^stiff)⁻¹, refreshed every ``refresh_every`` calls (and every call
+    def velocity_operator(self, q, v, t, dt: float, refresh_every: int | None = None) -> np.ndarray:
+        """S = (I − dt A_v^stiff)⁻¹, refreshed every ``refresh_every`` calls (default
+        REFRESH_INTERVAL_S / dt) and every call
         while a wheel is in the low-speed regularisation zone, where the Jacobian changes
         fast). A lagged Jacobian keeps the step consistent (first order) and stable as long
         as it changes slowly (a W-method)."""
         low_speed = self.low_speed
+        if refresh_every is None:
+            refresh_every = self.refresh_every or max(1, int(round(REFRESH_INTERVAL_S / dt)))
         if self._S is None or self._S_dt != dt or self._S_age >= (1 if low_speed else refresh_every):
             self._S = _implicit_operator(self.stiff_velocity_jacobian(q), dt)
             self._S_dt = dt

@@ -221,3 +221,27 @@ def test_spacedyn_doc_example_runs_and_matches_the_dense_solve():
         os.chdir(cwd)
     a_dense = forward_dynamics_dense(ns["model"], ns["q"], ns["v"], ns["tau"], ns["wrenches"])
     assert np.allclose(ns["a"], a_dense, atol=1e-9)
+
+
+@pytest.mark.parametrize("loader", [*(lambda p=p: load_vehicle(p) for p in URDFS), load_centauro],
+                         ids=[*(p.stem for p in URDFS), "centauro"])
+def test_step_kinematics_match_pinocchio(loader):
+    """The compiled wheel stage: centres, spin rates, contact-frame velocities and the
+    parents' placements (derived from the wheels') against Pinocchio's own kinematics."""
+    vehicle = loader()
+    system = RoverSystem(vehicle, contact=None, terrain=Flat(-1e3), controller=None)
+    model, data = system.model, system.data
+    rng = np.random.default_rng(4)
+    for _ in range(5):
+        q, v, _ = _random_state(model, rng)
+        system.acceleration(q, v, 0.0)
+        pin.forwardKinematics(model, data, q, v)
+        for k, w in enumerate(vehicle.wheels):
+            M = data.oMi[w.joint_id]
+            assert np.allclose(system.centers[k], M.act(w.center_local), atol=1e-12)
+            vel = pin.getVelocity(model, data, w.joint_id, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+            assert np.isclose(system.VX[k], system.frames[k][:, 0] @ vel.linear, atol=1e-12)
+            assert np.isclose(system.VY[k], system.frames[k][:, 1] @ vel.linear, atol=1e-12)
+            assert np.isclose(system.OM[k], system.frames[k][:, 1] @ vel.angular, atol=1e-12)
+            parent = system.parent_ids[system.parent_of[k]]
+            assert np.allclose(system.Hp[system.parent_of[k]], data.oMi[parent].homogeneous, atol=1e-12)
