@@ -72,11 +72,13 @@ def time_rollout(system, q, v, dt: float, steps: int, repeats: int) -> dict:
 
 
 def stage_split(system, q, v, dt: float, steps: int) -> dict:
-    """Mean time per step [us] of each stage, by timing the stages of a semi-implicit step."""
+    """Mean time per step [us] of each stage, by timing the stages of a semi-implicit step
+    (the same calls as ``RoverSystem.acceleration`` and the integrator, unfused, so the sum
+    is a little above the fused step)."""
     model = system.model
     acc = {"motor": 0.0, "kinematics": 0.0, "contact_law": 0.0, "fext": 0.0, "aba": 0.0, "integration": 0.0}
     pc = time.perf_counter
-    from rover_dyn.rollout import _wheel_kinematics, _wrench_batch, _wrench_to_fext
+    from rover_dyn.rollout import _parents_from_wheels, _wheel_kinematics, _wrench_batch, _wrench_to_fext
     data = system.data
     for i in range(steps):
         t = i * dt
@@ -87,8 +89,7 @@ def stage_split(system, q, v, dt: float, steps: int) -> dict:
         system.J = J = np.array(data.J)
         for k, placement in enumerate(system._placements):
             system.Hs[k] = placement.homogeneous
-        for k, placement in enumerate(system._parent_placements):
-            system.Hp[k] = placement.homogeneous
+        _parents_from_wheels(system.Hs, q, system.drive_q, system.drive_geo, system.parent_of, system.Hp)
         _wheel_kinematics(system.Hs, J, v, system.support, system.axle_l, system.center_l, system.radius,
                           system.t_kind, system.t_par, system.t_grid, system.centers, system.frames,
                           system.VX, system.VY, system.OM, system.VN, system.sinkage, system.axles)
