@@ -105,7 +105,8 @@ def plots(internals: dict, folder: Path) -> None:
     test[sel.test] = True
     chans = list(ds.channels)
     beta_deg = np.degrees(np.abs(ds.beta))
-    fig, axes = plt.subplots(len(chans), 2, figsize=(10, 2.6 * len(chans)), squeeze=False, sharex=True)
+    fig, axes = plt.subplots(len(chans), 2, figsize=(10, 2.6 * len(chans)), squeeze=False, sharex=True, sharey="row")
+    fig.suptitle("residuals (measured − model) / noise σ; grey band: ±1σ")
     for i, c in enumerate(chans):
         for j, (label, p) in enumerate(preds.items()):
             ax = axes[i, j]
@@ -116,7 +117,8 @@ def plots(internals: dict, folder: Path) -> None:
                        vmin=beta_deg.min(), vmax=max(beta_deg.max(), 1e-9), label="held out")
             ax.axhspan(-1, 1, color="0.9", zorder=0)
             ax.axhline(0, color="k", lw=0.5)
-            ax.set_ylabel(f"{c}: (meas − model) / σ")
+            if j == 0:
+                ax.set_ylabel(c)
             if i == 0:
                 ax.set_title(label)
                 ax.legend(fontsize=7, loc="best")
