@@ -8,7 +8,7 @@ One step (:meth:`RoverSystem.acceleration`), in the order of section V.A:
 2. kinematics: Pinocchio joint placements and world Jacobian (``computeJointJacobians``);
    for each wheel, its centre p, axle a and centre velocity; the terrain's height and
    normal n below it; the *contact frame* x = a × n / |a × n| (heading: turns with the
-   steering, not with the spin), y = n × x, z = n; v_x, v_y, spin rate ω = ω_wheel · a, and
+   steering, not with the spin), y = n × x, z = n; v_x, v_y, spin rate ω = ω_wheel · y (the axle on flat ground), and
    the sinkage from geometry h = r − (p_z − z_terrain) n_z;
 3. contact law (``rover_dyn.terramechanics``): the soil wrench on each wheel about its
    centre in the contact frame (F_x, F_y, F_z, the resistance torque −T about the axle on
@@ -29,7 +29,6 @@ energy beyond a bound) raises :class:`rover_dyn.errors.DivergenceError` with a s
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import time

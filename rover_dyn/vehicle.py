@@ -42,7 +42,6 @@ front-left steer angle and the front-left wheel angle (cos, sin), ..., v[6], v[7
 from __future__ import annotations
 
 import math
-import os
 from dataclasses import dataclass, field
 from pathlib import Path
 
