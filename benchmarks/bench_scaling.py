@@ -217,8 +217,10 @@ def refresh_timings(system, q, min_time: float, repeats: int) -> dict:
 def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEELS) -> dict:
     emit = emit or (lambda c: print(bench_line(c), flush=True))
     br = load_benchmark("bench_rollout")
-    steps, repeats = (150, 2) if quick else (1000, 5)
-    min_time = 0.02 if quick else 0.1
+    # many short repeats: on a shared machine some of them run uncontended (the fastest repeat)
+    steps, repeats = (150, 2) if quick else (300, 11)
+    min_time = 0.02
+    fd_repeats = 3 if quick else 15
     tmp = None
     if workdir is None:
         tmp = tempfile.TemporaryDirectory(prefix="rover_dyn_trains_")
@@ -227,7 +229,7 @@ def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEEL
         paths = write_trains(Path(workdir), sizes)
         cases = []
         for w in sizes:
-            fd = fd_timings(paths[w], min_time, repeats)
+            fd = fd_timings(paths[w], min_time, fd_repeats)
             keys = {"wheels": w, "nv": fd["nv"], "depth": fd["depth"]}
             for solver in ("aba", "dense", "dense_lean"):
                 t = fd[solver]
@@ -259,8 +261,8 @@ def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEEL
     method = (f"Generated trains (tractor + single-axle trailers on yaw and pitch hitches; tree depth grows with "
               f"the wheels), sizes {', '.join(map(str, sizes))} wheels. what=step: whole step at dt = 1 ms on the "
               f"seed manoeuvre, bench_rollout.run_benchmark ({steps} steps x {repeats} repeats after a 1 s warm-up; "
-              f"*_us = stage split). what=fd: forward dynamics alone (pin.aba vs dynamics.dense_solve and its parts), "
-              f"median of {repeats} repeats of ~{min_time * 1e3:.0f} ms. Exponent p: slope of log cost vs log wheels.")
+              f"*_us = stage split). what=fd: forward dynamics alone (pin.aba vs dynamics.dense_solve and its parts, and "
+              f"a lean dense solve), median of {fd_repeats} repeats of ~{min_time * 1e3:.0f} ms. Exponent p: slope of log cost vs log wheels.")
     return {"cases": cases, "summary": summary, "method": method, "sizes": list(sizes),
             "urdf_dir": None if tmp is not None else str(workdir)}
 

@@ -302,7 +302,7 @@ def run_rollout(quick: bool, verbose: bool = True) -> dict:
     """bench_rollout (as its owner wrote it) for speed and the stage split, then the accuracy
     benchmark (integrators against a fine-dt reference, the large-step integrator)."""
     br = load_benchmark("bench_rollout")
-    steps, repeats = (300, 3) if quick else (3000, 5)
+    steps, repeats = (300, 3) if quick else (1000, 11)  # many short repeats: some run uncontended
     raw = br.run_benchmark(steps=steps, repeats=repeats, verbose=False)
     cases = []
     for c in raw["cases"]:
