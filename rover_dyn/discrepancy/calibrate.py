@@ -105,7 +105,8 @@ class Predictor:
                         h[j] = np.nan
             bad = ~np.isfinite(h)
             hh = np.where(bad, 0.5 * wheel.radius, h)
-            f = wheel_forces_array(m, s, b, hh)
+            lat = None if ds.lateral_ratio is None else ds.lateral_ratio[sel]
+            f = wheel_forces_array(m, s, b, hh, lateral_ratio=lat)
             idx = pos[sel]
             failed[idx] = bad
             for c in out:

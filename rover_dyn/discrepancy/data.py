@@ -64,6 +64,8 @@ class Dataset:
         condition: (N,) integer id of the test condition.
         series: (N,) integer id of the (slip angle, load, soil/wheel) series along slip.
         notes: plain-words remarks on the preparation.
+        lateral_ratio: (N,) |v_y| / (r omega) where the velocities are known (total-travel
+            data), passed to the contact law; None: the law takes (1 - s) tan(beta).
     """
 
     slip: np.ndarray
@@ -78,6 +80,7 @@ class Dataset:
     series: np.ndarray = None
     notes: list = field(default_factory=list)
     source: str = ""
+    lateral_ratio: np.ndarray = None
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -177,9 +180,14 @@ def prepare(raw: WheelData, *, soil=None, wheel_radius=None, wheel_width=None,
         soil_preset(soil_name)  # raises UnknownNameError listing the presets
     beta = np.asarray(raw.slip_angle, dtype=float)
     slip = np.asarray(raw.slip, dtype=float)
+    lateral = None
     if slip_definition == "total-travel":
-        slip = _convert_total_travel_slip(slip, beta)
+        s_total = slip
+        slip = _convert_total_travel_slip(s_total, beta)
         notes.append("slip converted from the total-travel definition to heading slip (eq. 3)")
+        # |v_y| / (r omega), passed to the law: (s, beta) lose it where v_x = 0 (beta = 90°)
+        rw = np.where(s_total >= 0.0, 1.0 / np.maximum(1.0 - s_total, 1e-9), 1.0 + s_total)
+        lateral = np.minimum(np.abs(np.sin(beta)) / np.maximum(rw, 1e-12), 1e12)
     # groups of equal soil and wheel
     keys, groups = {}, []
     for i in range(n):
@@ -264,7 +272,7 @@ def prepare(raw: WheelData, *, soil=None, wheel_radius=None, wheel_width=None,
             noise[c] = est
             sigma_row[c] = np.full(n, est)
     return Dataset(slip, beta, np.asarray(raw.load, dtype=float), y, sigma_row, noise, method, groups,
-                   condition, series, notes, raw.path)
+                   condition, series, notes, raw.path, lateral)
 
 
 def split_conditions(ds: Dataset, holdout_fraction=0.25, n_folds=5, seed=0):
