@@ -167,8 +167,21 @@ def _rows_now(out) -> int:
         return 0
 
 
-@pytest.mark.parametrize("kill_after", [3, 13])
-def test_sigkill_part_way_then_resume_loses_and_duplicates_nothing(tmp_path, kill_after):
+def _group_members(pgid: int) -> list[int]:
+    """Live processes of process group ``pgid`` (zombies excluded)."""
+    members = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
+            members.append(int(stat.parent.name))
+    return members
+
+
+@pytest.mark.parametrize("kill_after,whom", [(3, "group"), (13, "group"), (8, "coordinator")])
+def test_sigkill_part_way_then_resume_loses_and_duplicates_nothing(tmp_path, kill_after, whom):
     d = spec(sleep_s=0.12)
     spec_path = tmp_path / "spec.yaml"
     spec_path.write_text(yaml.safe_dump(d, sort_keys=False))  # key order is run order
@@ -179,9 +192,19 @@ def test_sigkill_part_way_then_resume_loses_and_duplicates_nothing(tmp_path, kil
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline, "the sweep made no progress"
         time.sleep(0.01)
-    os.killpg(proc.pid, signal.SIGKILL)  # the coordinator and its worker processes
+    if whom == "group":
+        os.killpg(proc.pid, signal.SIGKILL)  # the coordinator and its worker processes
+    else:
+        os.kill(proc.pid, signal.SIGKILL)    # the coordinator alone: its workers must follow
     proc.wait(timeout=10)
     assert proc.returncode == -signal.SIGKILL
+    deadline = time.monotonic() + 10
+    while _group_members(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    left = _group_members(proc.pid)
+    if left:
+        os.killpg(proc.pid, signal.SIGKILL)
+    assert not left, f"processes of the killed sweep still running: {left}"
 
     conn = db(out)
     assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"

@@ -10,7 +10,8 @@ holds decides a run's inputs: those are fixed by the spec before any run starts.
   kill) breaks the pool: the runs then in flight are redone one by one, each alone in a
   new process, so that a crash names its run; a run whose process dies
   :data:`CRASH_LIMIT` times alone is recorded as failed (``WorkerCrash``), the others go on.
-  ``workers=0`` runs everything in the coordinating process (for debugging).
+  ``workers=0`` runs everything in the coordinating process (for debugging). Worker
+  processes watch the coordinator and exit when it is gone (e.g. SIGKILLed).
 * :func:`run_dask`: a ``distributed.Client`` connected to a running ``dask scheduler``.
   The scheduler re-runs the tasks of a worker that dies on the other workers; a task
   that kills ``distributed.scheduler.allowed-failures`` + 1 workers is recorded as
@@ -21,6 +22,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import multiprocessing
 import os
+import time
 from pathlib import Path
 
 from ..errors import RoverDynError
@@ -71,11 +73,40 @@ def run_local(runs, runner: str, options: dict, workers: int, preload=()):
                     suspects.append(run)
 
 
+def _alive(pid: int) -> bool:
+    """Whether process ``pid`` runs (a zombie, killed but not yet reaped, does not)."""
+    try:
+        with open(f"/proc/{pid}/stat") as fh:
+            return fh.read().rsplit(")", 1)[1].split()[0] not in ("Z", "X")
+    except FileNotFoundError:
+        return False
+    except OSError:  # pragma: no cover (no /proc)
+        try:
+            os.kill(pid, 0)
+        except ProcessLookupError:
+            return False
+        return True
+
+
+def _watch_coordinator(pid: int, period_s: float = 1.0) -> None:
+    """Worker-process initializer: exit when the coordinating process is gone (killed
+    with SIGKILL, its worker processes would otherwise wait for work forever)."""
+    import threading
+
+    def watch():
+        while _alive(pid):
+            time.sleep(period_s)
+        os._exit(70)
+
+    threading.Thread(target=watch, name="rover-dyn-sweep-watchdog", daemon=True).start()
+
+
 def _pool_pass(ctx, workers, pending, runner, options):
     """Run ``pending`` (popped from the end) in a fresh pool of ``workers`` processes,
     yielding records, until done or a worker process dies; return the runs then in
     flight (the suspects; empty when all went well)."""
-    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx)
+    pool = cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx,
+                                  initializer=_watch_coordinator, initargs=(os.getpid(),))
     in_flight: dict[cf.Future, tuple] = {}
     broken = finished = False
     try:
