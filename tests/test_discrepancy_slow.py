@@ -63,3 +63,15 @@ def test_missing_from_library(seed):
     data.channels["Fx_N"] = data.channels["Fx_N"] - 0.08 * data.load
     result, _ = diagnose(prepare(data, soil="jfr2007", wheel_radius=0.09, wheel_width=0.11), Config(baseline_effects=BASELINE))
     assert result["added_effects"] == [] and result["flags"].get("discrepancy_not_explained_by_library")
+
+
+@pytest.mark.parametrize("effect", ["bulldozing", "rear_contact", "slip_sinkage", "shear_anisotropy"])
+def test_planted_with_per_run_offsets(effect):
+    """Heavy-ish noise: 4 % white plus a 2 % offset per run (slip sweep): still named alone."""
+    result, truth = run_case([effect], seed=5, noise_fraction=0.04, offset_fraction=0.02)
+    assert result["added_effects"] == [effect], result["candidates"]
+
+
+def test_null_with_per_run_offsets():
+    named = [s for s in range(200, 210) if run_case([], seed=s, noise_fraction=0.04, offset_fraction=0.02)[0]["added_effects"]]
+    assert len(named) <= 1, named

@@ -76,10 +76,12 @@ def _lyasko_sinkage(model, w, s, b):
 def make_data(planted=(), *, baseline_effects=("rear_contact", "stress_peak_shift"), soil="jfr2007",
               wheel=None, seed_soil=0, seed_noise=0, noise_fraction=0.03, perturb=0.2,
               slips=DEFAULT_SLIPS, betas_deg=DEFAULT_BETAS_DEG, loads=DEFAULT_LOADS,
-              channels=("Fx_N", "Fy_N", "T_Nm", "sinkage_m"), sinkage_law="library"):
+              channels=("Fx_N", "Fy_N", "T_Nm", "sinkage_m"), sinkage_law="library", offset_fraction=0.0):
     """(WheelData, truth): synthetic measurements and a dict describing the truth.
 
     ``noise_fraction``: noise std per channel as a fraction of the clean channel's range.
+    ``offset_fraction``: std of a per-run offset (one run = one slip sweep at a given slip
+    angle and load), as a fraction of the range: correlated noise, as from soil preparation.
     """
     soil0 = soil_preset(soil) if isinstance(soil, str) else soil
     wheel0 = wheel or WheelParameters(radius=0.09, width=0.11, name="seed")
@@ -108,6 +110,9 @@ def make_data(planted=(), *, baseline_effects=("rear_contact", "stress_peak_shif
     for c in channels:
         sigma[c] = noise_fraction * float(np.ptp(clean[c]))
         y[c] = clean[c] + sigma[c] * rng.standard_normal(s.size)
+        if offset_fraction > 0:
+            _, run = np.unique(np.column_stack([b, w]), axis=0, return_inverse=True)
+            y[c] += offset_fraction * float(np.ptp(clean[c])) * rng.standard_normal(run.max() + 1)[run.ravel()]
     data = WheelData(s, b, w, y, {}, {}, {}, "synthetic")
     truth = {"soil": soil_t, "wheel": wheel_t, "effects": effects, "planted": planted, "sigma": sigma,
              "clean": {c: clean[c] for c in channels}}
