@@ -195,3 +195,22 @@ def test_grid_order_is_part_of_the_spec_identity():
     reordered_base = copy.deepcopy(SPEC)
     reordered_base["base"] = dict(reversed(list(SPEC["base"].items())))
     assert load_spec(reordered_base).digest == load_spec(SPEC).digest
+
+
+from hypothesis import given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+from rover_dyn.sweep.spec import RandomParameter  # noqa: E402
+
+
+@settings(max_examples=200, deadline=None)
+@given(seed=st.integers(0, 2**63), index=st.integers(0, 10**9),
+       low=st.floats(-1e6, 1e6), width=st.floats(1e-6, 1e6), dist=st.sampled_from(["uniform", "normal"]))
+def test_draws_are_a_pure_function_inside_their_bounds(seed, index, low, width, dist):
+    high = low + width
+    entry = ({"dist": "uniform", "low": low, "high": high} if dist == "uniform" else
+             {"dist": "normal", "mean": low + width / 2, "std": width, "low": low, "high": high})
+    p = RandomParameter.parse("soil.c", entry)
+    x = p.draw(seed, index)
+    assert x == p.draw(seed, index) == RandomParameter.parse("soil.c", dict(entry)).draw(seed, index)
+    assert low <= x <= high
