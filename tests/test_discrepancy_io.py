@@ -171,3 +171,16 @@ def test_total_travel_slip_conversion():
     # at 45 deg and s_total = 0 (r w = V): heading slip (V - V cos45)/V
     o = _convert_total_travel_slip(np.array([0.0]), np.radians([45.0]))
     assert o[0] == pytest.approx(1 - math.cos(math.radians(45.0)))
+
+
+@pytest.mark.parametrize("args,words", [
+    (["--soil", "no-such-soil"], ["unknown soil preset 'no-such-soil'", "jfr2007"]),
+    (["--soil", "jfr2007", "--baseline-effects", "rear_contact,warp_drive"], ["unknown effect 'warp_drive'", "bulldozing"]),
+])
+def test_unknown_names_list_the_valid_ones(tmp_path, good_csv, capsys, args, words):
+    out = tmp_path / "report"
+    rc = cli.main(["diagnose", str(good_csv), "--wheel-radius-m", "0.09", "--wheel-width-m", "0.11", *args, "--out", str(out)])
+    err = capsys.readouterr().err
+    assert rc == 2 and not out.exists()
+    for w in words:
+        assert w in err, err
