@@ -9,8 +9,8 @@ joint, expressed in that joint's local frame (Pinocchio's convention).
 * :func:`forward_dynamics`: the migration seam for SpaceDyn users. Wrenches are given like
   SpaceDyn's end-point forces (link, point, force, moment in the world frame).
 * :func:`forward_dynamics_dense`: the same accelerations by a dense solve,
-  H = CRBA, C = RNEA(q, v, 0), Jᵀ f from the joint Jacobians, Cholesky (SpaceDyn's way);
-  the benchmark baseline.
+  H = CRBA, C − Jᵀ f = RNEA(q, v, 0, fext), Cholesky (SpaceDyn's way); the benchmark
+  baseline.
 * :func:`world_wrench_to_local`: the conversion used by both and by the rollout step.
 
 Units: forces [N], moments [N m], points [m]; q, v, a, tau in Pinocchio's layout (see
@@ -107,8 +107,8 @@ def forward_dynamics(model: pin.Model, q, v, tau, wrenches=(), data: pin.Data | 
 
 def forward_dynamics_dense(model: pin.Model, q, v, tau, wrenches=(), data: pin.Data | None = None) -> np.ndarray:
     """The same accelerations as :func:`forward_dynamics`, by a dense solve of eq. (19):
-    H = CRBA(q), C = RNEA(q, v, 0), generalized external force Σ J_iᵀ f_i (joint Jacobians in
-    the local frame), then a Cholesky solve. O(n³); the SpaceDyn-style baseline."""
+    H = CRBA(q), C − Σ J_iᵀ f_i = RNEA(q, v, 0, fext), then a Cholesky solve. O(n³); the
+    SpaceDyn-style baseline."""
     q, v, tau = _check_state(model, q, v, tau)
     data = data or model.createData()
     fext = build_fext(model, data, q, wrenches)
@@ -116,17 +116,13 @@ def forward_dynamics_dense(model: pin.Model, q, v, tau, wrenches=(), data: pin.D
 
 
 def dense_solve(model: pin.Model, data: pin.Data, q, v, tau, fext) -> np.ndarray:
-    """a = H⁻¹ (τ − C + Σ J_iᵀ f_i) with H from CRBA and a Cholesky factorisation."""
+    """a = H⁻¹ (τ − (C − Σ J_iᵀ f_i)): H from CRBA, the bracket from RNEA at zero
+    acceleration *with* the external forces (as SpaceDyn computes it: composite-rigid-body
+    inertia, recursive Newton–Euler for the rest), then a Cholesky solve."""
     H = pin.crba(model, data, q)
     H = np.triu(H) + np.triu(H, 1).T
-    C = pin.nonLinearEffects(model, data, q, v)
-    pin.computeJointJacobians(model, data, q)
-    rhs = tau - C
-    for j in range(1, model.njoints):
-        f = fext[j].vector
-        if f.any():
-            rhs = rhs + pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL).T @ f
-    return cho_solve(cho_factor(H), rhs)
+    rhs = tau - pin.rnea(model, data, q, v, np.zeros(model.nv), fext)
+    return cho_solve(cho_factor(H, check_finite=False), rhs, check_finite=False)
 
 
 def mass_matrix(model: pin.Model, data: pin.Data, q) -> np.ndarray:
