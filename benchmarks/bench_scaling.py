@@ -18,9 +18,9 @@ Two measurements per size and solver:
   few steps; inside the step's ``integration`` stage) and its parts;
 * ``what=fd``: the forward dynamics alone at a state on the ground with the soil wrenches in
   ``fext``: ``pin.aba`` against ``dynamics.dense_solve`` (the baseline of the step) and its
-  parts (CRBA, non-linear effects, Jᵀ f, Cholesky), and against ``dense_lean``, the leanest
-  dense solve Pinocchio allows (CRBA, one RNEA with fext for C − Jᵀ f, LAPACK's Cholesky
-  dpotrf/dpotrs called directly): the O(n) against O(n³) comparison without the baseline's Python loop.
+  parts (CRBA, C − Σ Jᵀ f by one RNEA with fext, SciPy's Cholesky), and against
+  ``dense_lean``, the same solve with LAPACK's dpotrf/dpotrs called directly (no SciPy
+  wrapper overhead): the O(n) against O(n³) comparison with the least Python in the way.
 
 Growth exponent p: least-squares slope of log(cost) against log(wheels) over all sizes, of
 the median (``exponent_*``) and of the fastest repeat (``exponent_*_best``, less sensitive to
@@ -163,7 +163,7 @@ def fd_timings(urdf: Path, min_time: float, repeats: int) -> dict:
     rel = float(np.abs(a_aba - a_dense).max() / max(np.abs(a_aba).max(), 1e-12))
     zero = np.zeros(model.nv)
 
-    def dense_lean():  # the same dense solve: Jᵀf folded into one RNEA call, LAPACK Cholesky called directly
+    def dense_lean():  # the same dense solve with LAPACK's Cholesky called directly
         U, _ = lapack.dpotrf(pin.crba(model, data, q), lower=False)  # CRBA fills the upper triangle
         return lapack.dpotrs(U, tau - pin.rnea(model, data, q, v, zero, fext), lower=False)[0]
 
@@ -173,19 +173,10 @@ def fd_timings(urdf: Path, min_time: float, repeats: int) -> dict:
     t_lean = measure(dense_lean, min_time, repeats)
     H = np.triu(pin.crba(model, data, q))
     H = H + np.triu(H, 1).T
-    rhs = tau - pin.nonLinearEffects(model, data, q, v)
-
-    def jtf():
-        pin.computeJointJacobians(model, data, q)
-        out = np.zeros(model.nv)
-        for j in range(1, model.njoints):
-            f = fext[j].vector
-            if f.any():
-                out += pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL).T @ f
-        return out
-
-    parts = {"crba": lambda: pin.crba(model, data, q), "nle": lambda: pin.nonLinearEffects(model, data, q, v),
-             "jtf": jtf, "cholesky": lambda: cho_solve(cho_factor(H), rhs)}
+    rhs = tau - pin.rnea(model, data, q, v, zero, fext)
+    # the parts of dynamics.dense_solve (CRBA; C − Σ Jᵀ f by one RNEA with fext; SciPy's Cholesky)
+    parts = {"crba": lambda: pin.crba(model, data, q), "rnea_fext": lambda: pin.rnea(model, data, q, v, zero, fext),
+             "cholesky": lambda: cho_solve(cho_factor(H, check_finite=False), rhs, check_finite=False)}
     part_us = {k: 1e6 * measure(fn, min_time / 2, repeats)["median_s"] for k, fn in parts.items()}
     return {"aba": t_aba, "dense": t_dense, "dense_lean": t_lean, "dense_parts_us": part_us,
             "aba_vs_dense_rel_diff": rel, "aba_vs_dense_lean_rel_diff": rel_lean,
