@@ -114,7 +114,9 @@ def test_scheduler_gives_the_local_table_bit_for_bit(tmp_path, cluster):
                    cluster.address, "--no-progress"])
     assert rc == 0
     run_sweep(SPEC, tmp_path / "local", workers=2, progress=False, report=False)
-    local, dask = read_table(tmp_path / "local"), read_table(tmp_path / "dask")
+    # (without the code-version column: the sources may be edited while the test runs)
+    local = read_table(tmp_path / "local", with_version=False)
+    dask = read_table(tmp_path / "dask", with_version=False)
     assert len(local) == 3 * 3 * 2 * 2
     assert dask == local
     conn = sqlite3.connect(tmp_path / "dask" / "sweep.sqlite")
@@ -172,7 +174,7 @@ def test_killed_worker_runs_are_redone_and_the_table_is_complete(tmp_path, clust
     assert sum(w == victim for w in by.values()) >= done_by_victim  # nothing w0 finished was lost
     reference = tmp_path / "local"
     run_sweep(d, reference, workers=0, progress=False, report=False)
-    assert read_table(out) == read_table(reference)
+    assert read_table(out, with_version=False) == read_table(reference, with_version=False)
 
 
 def _count(out: Path, worker: str) -> int:

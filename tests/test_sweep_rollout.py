@@ -32,7 +32,7 @@ def test_quick_sweep_through_the_cli_in_processes_equals_in_process(tmp_path, mo
     rc = cli.main(["sweep", str(QUICK), "--out", "procs", "--workers", "2", "--no-progress"])
     assert rc == 0
     run_sweep(QUICK, tmp_path / "inproc", workers=0, progress=False, report=False)
-    assert read_table(tmp_path / "procs") == read_table(tmp_path / "inproc")
+    assert read_table(tmp_path / "procs", with_version=False) == read_table(tmp_path / "inproc", with_version=False)
 
     conn = sqlite3.connect(tmp_path / "procs" / "sweep.sqlite")
     conn.row_factory = sqlite3.Row

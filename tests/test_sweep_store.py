@@ -110,7 +110,7 @@ def test_resume_runs_only_the_missing_runs(tmp_path):
     s = run_sweep(spec(), part, workers=2, progress=False, report=False)
     assert (s.skipped, s.ran) == (8, 16)
     assert dict(db(part).execute("SELECT run_index, finished_at FROM runs WHERE run_index % 3 = 0")) == kept
-    assert read_table(part) == read_table(full)
+    assert read_table(part, with_version=False) == read_table(full, with_version=False)
 
 
 def test_another_spec_in_the_same_directory_is_refused(tmp_path):
@@ -122,7 +122,7 @@ def test_another_spec_in_the_same_directory_is_refused(tmp_path):
 def test_local_processes_equal_in_process_bit_for_bit(tmp_path):
     run_sweep(spec(0.02), tmp_path / "a", workers=0, progress=False, report=False)
     run_sweep(spec(0.02), tmp_path / "b", workers=2, progress=False, report=False)  # 20 ms: both get work
-    a, b = read_table(tmp_path / "a"), read_table(tmp_path / "b")
+    a, b = read_table(tmp_path / "a", with_version=False), read_table(tmp_path / "b", with_version=False)
     assert a == b and len(a) == 24
     workers = {r[0] for r in db(tmp_path / "b").execute("SELECT worker FROM runs")}
     assert len(workers) == 2 and str(os.getpid()) not in " ".join(workers)
@@ -222,7 +222,7 @@ def test_sigkill_part_way_then_resume_loses_and_duplicates_nothing(tmp_path, kil
 
     reference = tmp_path / "uninterrupted"
     run_sweep(d, reference, workers=0, progress=False, report=False)
-    assert read_table(out) == read_table(reference)
+    assert read_table(out, with_version=False) == read_table(reference, with_version=False)
 
 
 def test_store_refuses_duplicates(tmp_path):
@@ -258,8 +258,7 @@ def test_a_local_worker_process_that_dies_is_replaced(tmp_path, monkeypatch, alw
     else:       # each crash was a one-off: redone, all ok, same table as a clean run
         assert crashed == []
         run_sweep(spec(), tmp_path / "clean", workers=0, progress=False, report=False)
-        clean = [r[:4] + r[5:] for r in read_table(tmp_path / "clean")]  # all but the version
-        assert [r[:4] + r[5:] for r in read_table(tmp_path / "out")] == clean
+        assert read_table(tmp_path / "out", with_version=False) == read_table(tmp_path / "clean", with_version=False)
 
 
 def test_runs_by_different_code_are_flagged(tmp_path, capsys):
@@ -269,3 +268,9 @@ def test_runs_by_different_code_are_flagged(tmp_path, capsys):
     conn.commit()
     run_sweep(spec(), tmp_path, workers=0, progress=False, report=True)
     assert "WARNING: runs computed by different code" in capsys.readouterr().out
+
+
+def test_read_table_with_and_without_the_version(tmp_path):
+    run_sweep(spec(), tmp_path, workers=0, progress=False, report=False)
+    full, bare = read_table(tmp_path), read_table(tmp_path, with_version=False)
+    assert [r[:4] + r[5:] for r in full] == bare and len(full[0]) == len(bare[0]) + 1

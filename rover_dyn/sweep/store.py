@@ -236,13 +236,16 @@ def _now() -> str:
     return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="milliseconds")
 
 
-def read_table(out_dir) -> list[tuple]:
-    """The results table (see :meth:`SweepStore.table`) of the sweep in ``out_dir``."""
+def read_table(out_dir, with_version: bool = True) -> list[tuple]:
+    """The results table (see :meth:`SweepStore.table`) of the sweep in ``out_dir``;
+    without the ``version`` column if ``with_version`` is False (to compare the numbers
+    of runs computed while the sources were being edited)."""
     path = Path(out_dir) / DB_NAME
     conn = SweepStore.connect(path)
     try:
         columns = [r[1] for r in conn.execute("PRAGMA table_info(runs)")]
-        keep = [c for c in columns if c not in CIRCUMSTANCE_COLUMNS]
+        drop = CIRCUMSTANCE_COLUMNS + (() if with_version else ("version",))
+        keep = [c for c in columns if c not in drop]
         sql = f"SELECT {', '.join(_quote(c) for c in keep)} FROM runs ORDER BY run_index"
         return [tuple(r) for r in conn.execute(sql)]
     finally:
