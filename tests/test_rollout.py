@@ -202,3 +202,39 @@ def test_cli_simulate_writes_its_outputs(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["end_pose"]["x_m"] > 0 and set(summary["wheels"]) == set(Trajectory.load_npz(out / "trajectory.npz").wheel_names)
     assert cli_main(["simulate", "--urdf", ROVER4, "--soil", "nope", "--out", str(out)]) == 2
+
+
+# ------------------------------------------------------------------ motor models
+
+def test_profiles_and_per_wheel_commands():
+    from rover_dyn.control import Controller, MotorGains
+    from rover_dyn.vehicle import load_vehicle
+
+    p = Profile(([0.0, 1.0, 3.0], [0.0, 2.0, 2.0]))
+    assert p(0.5) == 1.0 and p(2.0) == 2.0 and p(-1.0) == 0.0 and Profile(0.3)(7.0) == 0.3
+    assert Profile(lambda t: 2 * t)(1.5) == 3.0
+    with pytest.raises(ParameterError, match="profile"):
+        Profile(([0.0, 0.0], [1.0, 2.0]))
+    vehicle = load_vehicle(ROVER4)
+    c = Controller(vehicle, [0.1, 0.2, 0.3, 0.4], 0.0)
+    assert np.allclose(c.references(0.0)[0], [0.1, 0.2, 0.3, 0.4])
+    with pytest.raises(ParameterError, match="wheel_speed_rad_s"):
+        Controller(vehicle, [0.1, 0.2], 0.0)
+    with pytest.raises(ParameterError, match="drive_kp"):
+        MotorGains(drive_kp=-1.0)
+
+
+def test_motors_track_commands_and_respect_torque_limits():
+    from rover_dyn.control import MotorGains
+
+    tr = simulate(Scenario(steer_deg=12.0, wheel_speed_rad_s=0.4, duration_s=2.0, settle_s=0.3, record_dt=0.1))
+    vehicle_steer_q = [7, 10, 13, 16]  # steer angles of rover4 (front left, front right, rear left, rear right)
+    assert np.allclose(tr.q[-1, vehicle_steer_q], np.radians([12.0, 12.0, 0.0, 0.0]), atol=2e-3)
+    assert np.allclose(tr.v[-1, [7, 9, 11, 13]], 0.4, atol=5e-3)  # PI: no steady-state error
+    weak = MotorGains(drive_limit=0.3)  # below the rolling resistance torque (~1-2 N m)
+    sc = Scenario(wheel_speed_rad_s=0.4, duration_s=2.0, settle_s=0.3, record_dt=0.1, gains=weak)
+    system, steer = build_system(sc)
+    q, v = initial_state(system, sc, steer)
+    q, v, _ = run(system, q, v, 0.0, 2.0, 1e-3)
+    assert np.all(np.abs(system.controller.tau[system.drive_v]) <= 0.3 + 1e-12)
+    assert np.all(v[[7, 9, 11, 13]] < 0.3)  # cannot reach the command
