@@ -12,8 +12,9 @@ mass and load match rover4 (8.75 kg per wheel, 86 N static load).
 Two measurements per size and solver:
 
 * ``what=step``: the whole rollout step at dt = 1 ms on the seed's manoeuvre (front axle
-  steered 15°, ω = 0.4 rad/s, jfr2007), by ``benchmarks/bench_rollout.py`` as its owner
-  wrote it (``run_benchmark``: 1 s warm-up, median of repeats, stage split);
+  steered 15°, ω = 0.4 rad/s, jfr2007), with ``benchmarks/bench_rollout.py``'s functions as
+  its owner wrote them (``_system``: 1 s warm-up; ``time_rollout``; ``stage_split``), every
+  size and solver in interleaved rounds (``rover_dyn.bench.time_steps_interleaved``);
 * ``what=refresh``: the default integrator's operator refresh (S = (I − dt A_v)⁻¹, done every
   few steps; inside the step's ``integration`` stage) and its parts;
 * ``what=fd``: the forward dynamics alone at a state on the ground with the soil wrenches in
@@ -23,8 +24,9 @@ Two measurements per size and solver:
   wrapper overhead): the O(n) against O(n³) comparison with the least Python in the way.
 
 Growth exponent p: least-squares slope of log(cost) against log(wheels) over all sizes, of
-the median (``exponent_*``) and of the fastest repeat (``exponent_*_best``, less sensitive to
-other processes on a shared machine); ``slope_top_*``: the local slope between the two
+the median (``exponent_*``), of the fastest repeat (``exponent_*_best``) and of the median
+process CPU time (``exponent_*_cpu``), the last two less sensitive to other processes on a
+shared machine; ``slope_top_*``: the local slope between the two
 largest sizes, where fixed per-step overheads no longer hide the growth.
 
 Standalone: ``python benchmarks/bench_scaling.py [--quick]``; normally ``rover-dyn bench scaling``.
@@ -42,7 +44,7 @@ import pinocchio as pin
 from scipy.linalg import cho_factor, cho_solve, lapack
 
 from rover_dyn import rollout
-from rover_dyn.bench import bench_line, fit_exponent, load_benchmark, measure, spread_percent
+from rover_dyn.bench import bench_line, fit_exponent, measure, spread_percent, time_steps_interleaved
 from rover_dyn.dynamics import dense_solve
 
 WHEELS = (4, 6, 8, 16, 32)
@@ -207,7 +209,6 @@ def refresh_timings(system, q, min_time: float, repeats: int) -> dict:
 
 def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEELS) -> dict:
     emit = emit or (lambda c: print(bench_line(c), flush=True))
-    br = load_benchmark("bench_rollout")
     # many short repeats: on a shared machine some of them run uncontended (the fastest repeat)
     steps, repeats = (150, 2) if quick else (300, 11)
     min_time = 0.02
@@ -219,13 +220,15 @@ def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEEL
     try:
         paths = write_trains(Path(workdir), sizes)
         cases = []
+        depth_of = {}
         for w in sizes:
             fd = fd_timings(paths[w], min_time, fd_repeats)
+            depth_of[w] = fd["depth"]
             keys = {"wheels": w, "nv": fd["nv"], "depth": fd["depth"]}
             for solver in ("aba", "dense", "dense_lean"):
                 t = fd[solver]
                 metrics = {"us_per_call": 1e6 * t["median_s"], "us_per_call_best": 1e6 * t["min_s"],
-                           "spread_pct": spread_percent(t["samples_s"])}
+                           "cpu_us_per_call": 1e6 * t["cpu_median_s"], "spread_pct": spread_percent(t["samples_s"])}
                 if solver == "dense":
                     metrics.update({f"{k}_us": val for k, val in fd["dense_parts_us"].items()})
                     metrics["aba_rel_diff"] = fd["aba_vs_dense_rel_diff"]
@@ -236,23 +239,28 @@ def run(quick: bool = False, emit=None, workdir: Path | None = None, sizes=WHEEL
             if fd["refresh_us"]:
                 cases.append(_emit(emit, {"suite": "scaling", "keys": {"what": "refresh", "solver": "semi_implicit", **keys},
                                           "metrics": {f"{k}_us": val for k, val in fd["refresh_us"].items()}, "extra": {}}))
-            raw = br.run_benchmark(steps=steps, repeats=repeats, models=(str(paths[w]),), verbose=False)
-            for c in raw["cases"]:
-                spread = 100.0 * (c["spread_steps_per_s"][1] - c["spread_steps_per_s"][0]) / c["steps_per_s"]
-                metrics = {"us_per_step": c["us_per_step"], "us_per_step_best": 1e6 / c["spread_steps_per_s"][1],
-                           "steps_per_s": c["steps_per_s"], "rtf": c["rtf"],
-                           "spread_pct": spread, **{f"{k}_us": val for k, val in c["stage_us"].items()}}
-                cases.append(_emit(emit, {"suite": "scaling", "keys": {"what": "step", "solver": c["solver"], **keys},
-                                          "metrics": metrics, "extra": {"stage_us": c["stage_us"],
-                                                                        "spread_steps_per_s": c["spread_steps_per_s"]}}))
+        # the whole step: every size and solver in interleaved rounds (a load change hits all alike)
+        raw = time_steps_interleaved([paths[w] for w in sizes], steps, repeats)
+        for c in raw:
+            w = int(c["model"].removeprefix("train"))
+            keys = {"wheels": w, "nv": c["nv"], "depth": depth_of[w]}
+            spread = 100.0 * (c["spread_steps_per_s"][1] - c["spread_steps_per_s"][0]) / c["steps_per_s"]
+            metrics = {"us_per_step": c["us_per_step"], "us_per_step_best": 1e6 / c["spread_steps_per_s"][1],
+                       "steps_per_s": c["steps_per_s"], "rtf": c["rtf"], "spread_pct": spread}
+            if "cpu_us_per_step" in c:
+                metrics["cpu_us_per_step"] = c["cpu_us_per_step"]
+            metrics.update({f"{k}_us": val for k, val in c["stage_us"].items()})
+            cases.append(_emit(emit, {"suite": "scaling", "keys": {"what": "step", "solver": c["solver"], **keys},
+                                      "metrics": metrics, "extra": {"stage_us": c["stage_us"],
+                                                                    "spread_steps_per_s": c["spread_steps_per_s"]}}))
         summary = summarize(cases)
     finally:
         if tmp is not None:
             tmp.cleanup()
     method = (f"Generated trains (tractor + single-axle trailers on yaw and pitch hitches; tree depth grows with "
               f"the wheels), sizes {', '.join(map(str, sizes))} wheels. what=step: whole step at dt = 1 ms on the "
-              f"seed manoeuvre, bench_rollout.run_benchmark ({steps} steps x {repeats} repeats after a 1 s warm-up; "
-              f"*_us = stage split). what=fd: forward dynamics alone (pin.aba vs dynamics.dense_solve and its parts, and "
+              f"seed manoeuvre with bench_rollout's functions, {repeats} interleaved rounds of {steps} steps over all sizes "
+              f"after a 1 s warm-up (median, fastest round, median CPU time; *_us = stage split). what=fd: forward dynamics alone (pin.aba vs dynamics.dense_solve and its parts, and "
               f"a lean dense solve), median of {fd_repeats} repeats of ~{min_time * 1e3:.0f} ms. Exponent p: slope of log cost vs log wheels.")
     return {"cases": cases, "summary": summary, "method": method, "sizes": list(sizes),
             "urdf_dir": None if tmp is not None else str(workdir)}
@@ -281,6 +289,9 @@ def summarize(cases: list[dict]) -> dict:
             xb, yb = series(what, solver, f"{metric}_best")
             if len(xb) >= 2:  # the fastest repeat: less sensitive to other processes on a shared machine
                 out[f"exponent_{what}_{solver}_best"] = fit_exponent(xb, yb)
+            xc, yc = series(what, solver, f"cpu_{metric}")
+            if len(xc) >= 2:  # process CPU time: the time this process actually ran
+                out[f"exponent_{what}_{solver}_cpu"] = fit_exponent(xc, yc)
         xa, ya = series(what, "aba", metric)
         xd, yd = series(what, "dense", metric)
         ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
@@ -295,6 +306,12 @@ def summarize(cases: list[dict]) -> dict:
         if ratios:
             out[f"{key}_min_best"] = min(ratios)
             out[f"{key}_at_max_best"] = ratios[-1]
+        xa, ya = series(what, "aba", f"cpu_{metric}")
+        xd, yd = series(what, "dense", f"cpu_{metric}")
+        ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
+        if ratios:
+            out[f"{key}_min_cpu"] = min(ratios)
+            out[f"{key}_at_max_cpu"] = ratios[-1]
     xa, ya = series("fd", "aba", "us_per_call")
     xl, yl = series("fd", "dense_lean", "us_per_call")
     if xl and xl == xa:

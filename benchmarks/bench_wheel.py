@@ -116,6 +116,7 @@ def run(quick: bool = False, emit=None) -> dict:
             case = {"suite": "wheel", "keys": {"batch": batch, "impl": impl},
                     "metrics": {"evals_per_s": batch / med, "us_per_call": 1e6 * med,
                                 "evals_per_s_best": batch / t["min_s"], "us_per_call_best": 1e6 * t["min_s"],
+                                "evals_per_s_cpu": batch / t["cpu_median_s"], "cpu_us_per_call": 1e6 * t["cpu_median_s"],
                                 "us_per_wheel": 1e6 * med / batch, "spread_pct": spread_percent(t["samples_s"]),
                                 "err": err, "err_median": err_med},
                     "extra": {"timing": t, "evals_per_s_range": [batch / t["max_s"], batch / t["min_s"]]}}

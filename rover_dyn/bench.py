@@ -72,10 +72,11 @@ class BenchError(RoverDynError):
 def measure(fn, min_time: float = 0.1, repeats: int = 5, warmup: int = 3) -> dict:
     """Time ``fn()``: ``warmup`` calls, then ``repeats`` timed runs of n calls each, n chosen
     so that one run lasts about ``min_time`` [s]. Returns per-call seconds: median, min, max
-    and every sample."""
+    and every sample of the wall time, and the median of the process CPU time
+    (``cpu_median_s``: the time this process ran, whatever else competed for the core)."""
     for _ in range(warmup):
         fn()
-    pc = time.perf_counter
+    pc, cpu = time.perf_counter, time.process_time
     n = 1
     while True:
         t0 = pc()
@@ -86,14 +87,49 @@ def measure(fn, min_time: float = 0.1, repeats: int = 5, warmup: int = 3) -> dic
             break
         n *= 4
     n = max(1, int(round(n * min_time / max(elapsed, 1e-9))))
-    samples = []
+    samples, cpu_samples = [], []
     for _ in range(repeats):
-        t0 = pc()
+        t0, c0 = pc(), cpu()
         for _ in range(n):
             fn()
         samples.append((pc() - t0) / n)
+        cpu_samples.append((cpu() - c0) / n)
     return {"median_s": statistics.median(samples), "min_s": min(samples), "max_s": max(samples),
-            "samples_s": samples, "calls_per_repeat": n}
+            "samples_s": samples, "cpu_median_s": statistics.median(cpu_samples), "cpu_samples_s": cpu_samples,
+            "calls_per_repeat": n}
+
+
+def time_steps_interleaved(models, steps: int, rounds: int, dt: float = 1e-3, solvers=("aba", "dense"),
+                           split_steps: int = 1000) -> list[dict]:
+    """Whole-step timings of every (model, solver) with bench_rollout's own functions
+    (``_system``: build + 1 s warm-up; ``time_rollout``; ``stage_split``), measured in
+    ``rounds`` interleaved rounds (one run of ``steps`` steps of each case per round), so that
+    a change in the machine's load hits every case alike; median, fastest round and median
+    CPU time per step. Returns run_benchmark-shaped dicts."""
+    br = load_benchmark("bench_rollout")
+    systems = []
+    for urdf in models:
+        for solver in solvers:
+            system, q, v = br._system(str(urdf), dense=(solver == "dense"))
+            systems.append((Path(urdf).stem, solver, system, q, v))
+    rates = {i: [] for i in range(len(systems))}
+    cpu_rates = {i: [] for i in range(len(systems))}
+    for _ in range(rounds):
+        for i, (_, _, system, q, v) in enumerate(systems):
+            t = br.time_rollout(system, q, v, dt, steps, 1)
+            rates[i].append(t["steps_per_s"])
+            if "cpu_steps_per_s" in t:
+                cpu_rates[i].append(t["cpu_steps_per_s"])
+    out = []
+    for i, (name, solver, system, q, v) in enumerate(systems):
+        med = statistics.median(rates[i])
+        case = {"model": name, "solver": solver, "wheels": system.W, "nv": system.nv, "steps_per_s": med,
+                "rtf": med * dt, "us_per_step": 1e6 / med, "spread_steps_per_s": [min(rates[i]), max(rates[i])],
+                "stage_us": br.stage_split(system, q, v, dt, min(steps, split_steps))}
+        if cpu_rates[i]:
+            case["cpu_us_per_step"] = 1e6 / statistics.median(cpu_rates[i])
+        out.append(case)
+    return out
 
 
 def spread_percent(samples) -> float:
@@ -301,17 +337,20 @@ def run_wheel(quick: bool, verbose: bool = True) -> dict:
 def run_rollout(quick: bool, verbose: bool = True) -> dict:
     """bench_rollout (as its owner wrote it) for speed and the stage split, then the accuracy
     benchmark (integrators against a fine-dt reference, the large-step integrator)."""
-    br = load_benchmark("bench_rollout")
-    steps, repeats = (300, 3) if quick else (1000, 11)  # many short repeats: some run uncontended
-    raw = br.run_benchmark(steps=steps, repeats=repeats, verbose=False)
+    steps, repeats = (300, 3) if quick else (1000, 11)  # many short rounds: some run uncontended
+    raw = time_steps_interleaved([REPO / "urdf" / "rover4.urdf", REPO / "urdf" / "rocker_bogie6.urdf"], steps, repeats)
+    dt = 1e-3
     cases = []
-    for c in raw["cases"]:
+    for c in raw:
         split = c.get("stage_us", {})
         metrics = {"steps_per_s": c["steps_per_s"], "rtf": c["rtf"], "us_per_step": c["us_per_step"],
-                   "spread_pct": 100.0 * (c["spread_steps_per_s"][1] - c["spread_steps_per_s"][0]) / c["steps_per_s"],
-                   **{f"{k}_us": v for k, v in split.items()}}
+                   "us_per_step_best": 1e6 / c["spread_steps_per_s"][1],
+                   "spread_pct": 100.0 * (c["spread_steps_per_s"][1] - c["spread_steps_per_s"][0]) / c["steps_per_s"]}
+        if "cpu_us_per_step" in c:
+            metrics["cpu_us_per_step"] = c["cpu_us_per_step"]
+        metrics.update({f"{k}_us": v for k, v in split.items()})
         cases.append(emit({"suite": "rollout", "keys": {"model": c["model"], "solver": c["solver"], "wheels": c["wheels"],
-                                                          "nv": c["nv"], "dt": raw["dt"]},
+                                                          "nv": c["nv"], "dt": dt},
                            "metrics": metrics,
                            "extra": {"spread_steps_per_s": c["spread_steps_per_s"], "stage_us": split}}, verbose))
     by = {(c["keys"]["model"], c["keys"]["solver"]): c for c in cases}
@@ -320,8 +359,10 @@ def run_rollout(quick: bool, verbose: bool = True) -> dict:
             by[(model, "aba")]["metrics"]["speedup_vs_dense"] = (
                 by[(model, "dense")]["metrics"]["us_per_step"] / by[(model, "aba")]["metrics"]["us_per_step"])
     acc = load_benchmark("bench_accuracy").run(quick=quick, emit=lambda c: emit(c, verbose))
-    return {"speed": {"steps": steps, "repeats": repeats, "dt": raw["dt"], "cases": cases,
-                      "method": "benchmarks/bench_rollout.py run_benchmark (median of repeats after a 1 s warm-up)"},
+    return {"speed": {"steps": steps, "repeats": repeats, "dt": dt, "cases": cases,
+                      "method": (f"benchmarks/bench_rollout.py (_system: 1 s warm-up; time_rollout; stage_split), "
+                                 f"{repeats} interleaved rounds of {steps} steps per case: median, fastest round "
+                                 f"(us_per_step_best), median process CPU time (cpu_us_per_step).")},
             "accuracy": acc, "cases": cases + acc["cases"]}
 
 
@@ -336,9 +377,10 @@ RUNNERS = {"wheel": run_wheel, "rollout": run_rollout, "scaling": run_scaling}
 # Targets
 # --------------------------------------------------------------------------------------
 
-def _verdict(key, measured, best=None):
-    """Verdict on the median (``measured``); ``best``: the same figure from the fastest repeat
-    (what the code can do when no other process competes for the core), shown beside it."""
+def _verdict(key, measured, best=None, cpu=None):
+    """Verdict on the median (``measured``); ``best``: the same figure from the fastest repeat,
+    ``cpu``: from the median process CPU time (both: what the code does when no other process
+    competes for the core), shown beside it."""
     op, value, unit, desc = TARGETS[key]
     if measured is None or (isinstance(measured, float) and not math.isfinite(measured)):
         met = None
@@ -346,7 +388,8 @@ def _verdict(key, measured, best=None):
         met = measured >= value if op == ">=" else measured <= value
     met_best = None if best is None else (best >= value if op == ">=" else best <= value)
     return {"target": key, "description": desc, "op": op, "value": value, "unit": unit,
-            "measured": measured, "met": met, "best_repeat": best, "met_best_repeat": met_best}
+            "measured": measured, "met": met, "best_repeat": best, "met_best_repeat": met_best,
+            "cpu_time": cpu, "met_cpu_time": None if cpu is None else (cpu >= value if op == ">=" else cpu <= value)}
 
 
 def check_targets(results: dict) -> list[dict]:
@@ -359,25 +402,31 @@ def check_targets(results: dict) -> list[dict]:
         four = [c["metrics"] for c in numba_cases if c["keys"]["batch"] == 4]
         errs = [c["metrics"]["err"] for c in numba_cases]
         out.append(_verdict("wheel_evals_per_s", min(m["evals_per_s"] for m in big) if big else None,
-                            min(m["evals_per_s_best"] for m in big) if big else None))
+                            min(m["evals_per_s_best"] for m in big) if big else None,
+                            min(m["evals_per_s_cpu"] for m in big) if big else None))
         out.append(_verdict("wheel_us_per_4", four[0]["us_per_call"] if four else None,
-                            four[0]["us_per_call_best"] if four else None))
+                            four[0]["us_per_call_best"] if four else None, four[0]["cpu_us_per_call"] if four else None))
         out.append(_verdict("wheel_err", max(errs) if errs else None))
     r = results.get("rollout")
     if r:
         rv = [c for c in r["speed"]["cases"] if c["keys"]["model"] == "rover4" and c["keys"]["solver"] == "aba"]
         if rv:
             best = rv[0]["extra"]["spread_steps_per_s"][1]
-            out.append(_verdict("rollout_steps_per_s", rv[0]["metrics"]["steps_per_s"], best))
-            out.append(_verdict("rollout_rtf", rv[0]["metrics"]["rtf"], best * r["speed"]["dt"]))
+            cpu_us = rv[0]["metrics"].get("cpu_us_per_step")
+            cpu = 1e6 / cpu_us if cpu_us else None
+            out.append(_verdict("rollout_steps_per_s", rv[0]["metrics"]["steps_per_s"], best, cpu))
+            out.append(_verdict("rollout_rtf", rv[0]["metrics"]["rtf"], best * r["speed"]["dt"],
+                                None if cpu is None else cpu * r["speed"]["dt"]))
         out.append(_verdict("large_step_rtf", r["accuracy"].get("large_step_best_rtf"),
                             r["accuracy"].get("large_step_best_rtf_fastest_repeat")))
     s = results.get("scaling")
     if s:
         sp = s["summary"]
-        out.append(_verdict("aba_speedup_min", sp.get("speedup_min"), sp.get("speedup_min_best")))
-        out.append(_verdict("aba_speedup_32", sp.get("speedup_at_max"), sp.get("speedup_at_max_best")))
-        out.append(_verdict("aba_exponent", sp.get("exponent_step_aba"), sp.get("exponent_step_aba_best")))
+        out.append(_verdict("aba_speedup_min", sp.get("speedup_min"), sp.get("speedup_min_best"), sp.get("speedup_min_cpu")))
+        out.append(_verdict("aba_speedup_32", sp.get("speedup_at_max"), sp.get("speedup_at_max_best"),
+                            sp.get("speedup_at_max_cpu")))
+        out.append(_verdict("aba_exponent", sp.get("exponent_step_aba"), sp.get("exponent_step_aba_best"),
+                            sp.get("exponent_step_aba_cpu")))
     return out
 
 
@@ -458,18 +507,21 @@ def write_report(path: Path, results: dict) -> None:
     if verdicts:
         yes = lambda m: "n/a" if m is None else ("yes" if m else "**no**")  # noqa: E731
         num = lambda x: "n/a" if x is None else _fmt(float(x))  # noqa: E731
-        lines += ["## Targets", "", "Verdict on the median; the fastest repeat beside it shows what the code does "
-                  "when nothing else competes for the core.", "",
-                  "| target | measured (median) | goal | met | fastest repeat | met |", "|---|---|---|---|---|---|"]
+        lines += ["## Targets", "", "Verdict on the median wall time; the fastest repeat and the median process CPU "
+                  "time beside it show what the code does when nothing else competes for the core.", "",
+                  "| target | measured (median) | goal | met | fastest repeat | met | CPU time | met |",
+                  "|---|---|---|---|---|---|---|---|"]
         for t in verdicts:
             lines.append(f"| {t['description']} | {num(t['measured'])} {t['unit']} | {t['op']} {_fmt(float(t['value']))} "
-                         f"| {yes(t['met'])} | {num(t.get('best_repeat'))} | {yes(t.get('met_best_repeat'))} |")
+                         f"| {yes(t['met'])} | {num(t.get('best_repeat'))} | {yes(t.get('met_best_repeat'))} "
+                         f"| {num(t.get('cpu_time'))} | {yes(t.get('met_cpu_time'))} |")
         lines.append("")
     if "wheel" in results:
         w = results["wheel"]
         lines += ["## wheel: contact-law evaluations/s and force error", "", w["method"], "",
                   _md_table(w["cases"], ["evals_per_s", "us_per_call", "spread_pct", "evals_per_s_best",
-                                         "us_per_call_best", "err", "err_median", "speedup_vs_numpy"])]
+                                         "us_per_call_best", "cpu_us_per_call", "err", "err_median",
+                                         "speedup_vs_numpy"])]
     if "rollout" in results:
         r = results["rollout"]
         lines += ["## rollout: steps/s, real-time factor, stage split (dt = 1 ms)", "", r["speed"]["method"], "",
@@ -595,7 +647,8 @@ def run_suites(suites, quick: bool = False, out=None, verbose: bool = True, comm
             best = t.get("best_repeat")
             print(f"BENCH target name={t['target']} measured={_fmt(t['measured']) if t['measured'] is not None else 'nan'} "
                   f"goal={t['op']}{_fmt(float(t['value']))} verdict={met} "
-                  f"best_repeat={_fmt(best) if best is not None else 'nan'}", flush=True)
+                  f"best_repeat={_fmt(best) if best is not None else 'nan'} "
+                  f"cpu_time={_fmt(t['cpu_time']) if t.get('cpu_time') is not None else 'nan'}", flush=True)
     if out is not None:
         out = Path(out)
         out.mkdir(parents=True, exist_ok=True)
