@@ -486,12 +486,27 @@ class RoverSystem:
                 raise DivergenceError("non-finite wheel kinematics (state blew up)")
             k = code - 1
             raise DivergenceError(f"wheel {self.vehicle.wheels[k].name} buried: sinkage h = {self.sinkage[k]:.4g} m "
-                                  f">= r = {self.radius[k]} m")
+                                  f">= r = {self.radius[k]} m{self._soil_capacity_note()}")
         fl, fp = self.f_local, self.f_parent
         for k, f in enumerate(self._fext_refs):
             f.vector = fl[k]
         for k, f in enumerate(self._fext_parent_refs):
             f.vector = fp[k]
+
+    def _soil_capacity_note(self) -> str:
+        """A hint when the soil cannot carry the mean static wheel load (then no dt helps)."""
+        if self.contact is None:
+            return ""
+        from .terramechanics import quasi_static_sinkage
+
+        load = self.vehicle.mass * 9.81 / self.W
+        try:
+            h = float(quasi_static_sinkage(self.contact, load)[0])
+        except Exception:  # noqa: BLE001 - the law refuses: the wheel would be buried
+            return f" (the soil cannot carry the mean static wheel load {load:.4g} N at all)"
+        if h > 0.5 * float(self.radius.min()):
+            return f" (the mean static wheel load {load:.4g} N already sinks {h:.3g} m: soil too soft for this vehicle?)"
+        return ""
 
     # ---------------- step 5 (eq. 19 by ABA)
     def acceleration(self, q, v, t) -> np.ndarray:
