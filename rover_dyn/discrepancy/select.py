@@ -19,7 +19,16 @@ with the same folds):
    parameters is how a stand-in soaks up a form mismatch;
 6. ``bootstrap``: over 200 bootstrap resamples of the training conditions, the effect
    (or its tie family) has the lowest out-of-fold loss among the current model and
-   every refitted candidate in >= 70 %.
+   every candidate that passed gates 1-5 in >= 70 % (a candidate that fails a gate is
+   not a viable explanation and does not compete: with two real effects, each alone
+   explains a different part of the data).
+
+Joint step: when no single candidate passes but several pass the information criterion,
+the pairs among the top three (not declared look-alikes, each passing every gate alone
+but the channel gate) are added together and must pass every gate as a pair *and* bring
+every channel to within 1.5 x the noise out of fold (two real effects in different
+channels: either alone can worsen a channel through the shared soil parameters; two
+stand-ins together rarely close a gap that comes from elsewhere).
 
 Before any refit each candidate is screened (:mod:`.candidates`): not identifiable
 (index < 0.1) -> never refitted, never named; the score test is reported. Every other
@@ -85,6 +94,11 @@ class ModelEval:
 def _rms(z):
     z = z[np.isfinite(z)]
     return float(np.sqrt(np.mean(z**2))) if z.size else float("nan")
+
+
+#: A pair named in the joint step must bring every channel's out-of-fold error to within
+#: this multiple of the noise: two stand-ins together rarely close a gap from elsewhere.
+JOINT_CLOSURE = 1.5
 
 
 class Selector:
@@ -154,9 +168,22 @@ class Selector:
                          time.perf_counter() - t0)
 
     # -- gates ---------------------------------------------------------------------------
-    def gates(self, cur: ModelEval, cand: ModelEval, effect: str) -> dict:
+    def gates(self, cur: ModelEval, cand: ModelEval, effect) -> dict:
+        """The gates of ``cand`` (the current model plus ``effect``, or a tuple of effects
+        added together) against ``cur``."""
         cfg = self.cfg
         g = {}
+        if isinstance(effect, tuple):
+            g_all = self.gates(cur, cand, effect[0])
+            own = [c for e in effect for c in own_channels(e, self.ds.channels)]
+            g_all.pop("parameter", None)
+            for e in effect:
+                gp = {}
+                self._parameter_gate(gp, cand, e)
+                g_all[f"parameter:{e}"] = gp["parameter"]
+            if "channels" in g_all:
+                g_all["channels"] = self._channel_gate(cur, cand, own)
+            return g_all
         d_ic = cur.ic - cand.ic
         g["information_criterion"] = {"passed": d_ic >= cfg.ic_min, "value": d_ic,
                                       "text": f"BIC improves by {d_ic:.1f} (needs >= {cfg.ic_min:g})"}
@@ -172,9 +199,14 @@ class Selector:
         need = int(math.ceil(cfg.fold_win_fraction * len(self.folds)))
         g["folds"] = {"passed": wins >= need, "value": wins,
                       "text": f"better in {wins} of {len(self.folds)} folds (needs {need})"}
+        g["channels"] = self._channel_gate(cur, cand, own_channels(effect, self.ds.channels))
+        self._parameter_gate(g, cand, effect)
+        return g
+
+    def _channel_gate(self, cur, cand, own):
+        cfg = self.cfg
         rises = {c: cand.channel_error[c] / cur.channel_error[c] - 1.0 for c in cur.channel_error
                  if np.isfinite(cur.channel_error[c]) and cur.channel_error[c] > 0}
-        own = own_channels(effect, self.ds.channels)
         own_drop = {c: -rises[c] for c in own if c in rises}
         worst = max(rises, key=rises.get) if rises else None
         # a rise counts when it exceeds the tolerance *and* two paired standard errors
@@ -190,9 +222,7 @@ class Selector:
         txt = (f"worst channel change {worst} {100 * rises[worst]:+.1f} % (max +{100 * cfg.channel_rise_max:g} %); "
                if worst else "") + (f"own channels {', '.join(f'{c} {-100 * v:+.1f} %' for c, v in own_drop.items())}"
                                     if own_drop else "none of its own channels is measured")
-        g["channels"] = {"passed": ok_rise and ok_own, "value": rises, "text": txt}
-        self._parameter_gate(g, cand, effect)
-        return g
+        return {"passed": ok_rise and ok_own, "value": rises, "text": txt}
 
     def _parameter_gate(self, g, cand, effect):
         cfg = self.cfg
@@ -213,7 +243,9 @@ class Selector:
             for bound in (p.lower, p.upper):
                 if abs(cand.fit.x[j] - bound) < tol and abs(bound - p.null) > tol:
                     at_bound.append(p.name)
-        z_max = float(np.max(np.abs(x - null) / np.maximum(cand.fit.se[idx], 1e-300)))
+        se = cand.fit.se[idx]
+        # a zero standard error means an undetermined direction (e.g. stuck at a bound), not certainty
+        z_max = float(np.max(np.where(se > 0, np.abs(x - null) / np.where(se > 0, se, 1.0), 0.0)))
         zs = ", ".join(f"{cand.spec.params[j].name.split('.')[-1]} = {cand.fit.x[j]:.4g} ± {cand.fit.se[j]:.2g}" for j in idx)
         g["parameter"] = {"passed": wald >= need_w and z_max >= cfg.z_min and not at_bound, "value": wald,
                           "text": f"{zs}; largest |z| {z_max:.1f} (needs >= {cfg.z_min:g})"
@@ -277,15 +309,20 @@ class Selector:
                                "declared_lookalikes": declared_lookalikes(best, u),
                                "separate_by": separating_measurements(best, u, ds.channels)}
                         family.add(u)
-                stab = self.bootstrap(evals, cur, family)
+                viable = {e: evals[e] for e in passing}  # the choice is among viable explanations
+                stab = self.bootstrap(viable, cur, family)
                 gates[best]["bootstrap"] = {"passed": stab >= cfg.bootstrap_min, "value": stab,
                                             "text": f"wins {100 * stab:.0f} % of {cfg.n_bootstrap} bootstrap resamples of conditions (needs {100 * cfg.bootstrap_min:g} %)"}
                 for e in passing[1:]:
-                    s_e = self.bootstrap(evals, cur, {e})
+                    s_e = self.bootstrap(viable, cur, {e})
                     gates[e]["bootstrap"] = {"passed": s_e >= cfg.bootstrap_min, "value": s_e,
                                              "text": f"wins {100 * s_e:.0f} % of bootstrap resamples (the best candidate is {best})"}
                 if stab >= cfg.bootstrap_min:
                     chosen = best
+            joint = None
+            if chosen is None and not passing and cfg.max_effects - len(cur.spec.named) >= 2:
+                self._single_gates = gates
+                joint = self._joint_step(cur, evals)
             for e in cands:
                 s = scr[e]
                 ent = {"name": e, "step": step + 1, "identifiability": s.identifiability,
@@ -299,6 +336,10 @@ class Selector:
                                            for j, p in enumerate(ev.spec.params) if p.effect == e},
                                gates={k: {"passed": bool(v["passed"]), "text": v["text"]} for k, v in gates[e].items()})
                 ent["outcome"], ent["why"] = self._why(e, s, evals, gates, chosen, tie, to_fit, ranked)
+                if joint and joint["named"] and e in joint["named"]:
+                    other = [x for x in joint["named"] if x != e][0]
+                    ent["outcome"] = "named"
+                    ent["why"] = (f"named jointly with {other}: the pair passed every gate together (alone: {ent['why']})")
                 entries[e] = ent
                 prev = leaderboard.get(e)
                 ent["history"] = (prev["history"] if prev else []) + [
@@ -313,10 +354,17 @@ class Selector:
                         "current_out_of_fold_error": cur.error, "candidates": [entries[e] for e in ranked],
                         "lookalike_cosines": {k: round(v, 3) for k, v in look.items()}, "named": chosen,
                         "tie": tie}
+            if joint:
+                step_rec["joint"] = {k: v for k, v in joint.items() if k != "eval"}
+                if joint["named"]:
+                    step_rec["named"] = list(joint["named"])
             steps.append(step_rec)
-            if chosen is None or len(cur.spec.named) >= cfg.max_effects:
+            if joint and joint["named"]:
+                new = joint["eval"]
+            elif chosen is None or len(cur.spec.named) >= cfg.max_effects:
                 break
-            new = evals[chosen]
+            else:
+                new = evals[chosen]
             # backward check: does every earlier named effect still earn its place?
             for e in list(new.spec.named[:-1]):
                 spec_wo = new.spec.without_effect(e)
@@ -330,6 +378,58 @@ class Selector:
                     new = ev_wo
             cur = new
         return {"baseline": baseline, "final": cur, "steps": steps, "leaderboard": leaderboard, "removed": removed}
+
+    def _joint_step(self, cur: ModelEval, evals: dict):
+        """When no single candidate passes: two effects may each explain a different part
+        of the data, and either alone then worsens some channel through the shared soil
+        parameters. Try the pairs among the (up to 3) candidates that passed the
+        information criterion alone, not declared look-alikes of each other; the pair
+        must pass every gate together (both parameters significant, the channel gate on
+        the union of their own channels, bootstrap among the viable pairs)."""
+        from itertools import combinations
+        cfg, ds = self.cfg, self.ds
+        # each member must pass every gate alone except the channel gate
+        pool = [e for e in evals if all(v["passed"] for k, v in self._single_gates[e].items()
+                                        if k not in ("channels", "bootstrap"))]
+        pool = sorted(pool, key=lambda e: cur.ic - evals[e].ic, reverse=True)[:3]
+        tried, pair_evals, pair_gates = [], {}, {}
+        for a, b in combinations(pool, 2):
+            if declared_lookalikes(a, b):
+                continue
+            spec_ab = cur.spec.with_effect(a, ds.groups).with_effect(b, ds.groups)
+            x0 = spec_ab.embed(evals[a].spec, evals[a].fit.x)
+            x1 = spec_ab.embed(evals[b].spec, evals[b].fit.x)
+            mix = x0.copy()
+            for j, p in enumerate(spec_ab.params):
+                if p.effect == b:
+                    mix[j] = x1[j]
+            ev = self.evaluate(spec_ab, [mix])
+            key = (a, b)
+            pair_evals[key], pair_gates[key] = ev, self.gates(cur, ev, key)
+            worst = max(ev.channel_error, key=ev.channel_error.get)
+            pair_gates[key]["closes_the_gap"] = {
+                "passed": ev.channel_error[worst] <= JOINT_CLOSURE, "value": ev.channel_error[worst],
+                "text": f"worst out-of-fold channel {worst} at {ev.channel_error[worst]:.2f} x noise "
+                        f"(a pair is named only if it explains the data to <= {JOINT_CLOSURE:g} x noise)"}
+            tried.append(key)
+        if not tried:
+            return None
+        passing = sorted([k for k in tried if all(v["passed"] for v in pair_gates[k].values())],
+                         key=lambda k: pair_evals[k].error)
+        named, stab = None, None
+        if passing:
+            best = passing[0]
+            viable = {"+".join(k): pair_evals[k] for k in passing}
+            stab = self.bootstrap(viable, cur, {"+".join(best)})
+            pair_gates[best]["bootstrap"] = {"passed": stab >= cfg.bootstrap_min, "value": stab,
+                                             "text": f"wins {100 * stab:.0f} % of bootstrap resamples (needs {100 * cfg.bootstrap_min:g} %)"}
+            if stab >= cfg.bootstrap_min:
+                named = best
+        return {"named": named, "eval": pair_evals.get(named),
+                "pairs": [{"effects": list(k), "out_of_fold_error": pair_evals[k].error,
+                           "delta_ic": cur.ic - pair_evals[k].ic,
+                           "gates": {g: {"passed": bool(v["passed"]), "text": v["text"]} for g, v in pair_gates[k].items()}}
+                          for k in tried]}
 
     def _why(self, e, s, evals, gates, chosen, tie, to_fit, ranked):
         if e == chosen:
