@@ -502,7 +502,8 @@ def write_report(path: Path, results: dict) -> None:
              f"- git: {env['git_commit']}; platform: {env['platform']}",
              f"- BLAS threads: {env['blas_threads']}",
              f"- command: `{results['command']}`; wall time {results['wall_s']:.1f} s", "",
-             "Timing: warm-up, then repeats; median reported, spread = (max - min) / median.", ""]
+             "Timing: warm-up, then repeats; median wall time reported, spread = (max - min) / median; "
+             "*_best = fastest repeat, cpu_* = median process CPU time (both less sensitive to other processes).", ""]
     verdicts = results.get("targets", [])
     if verdicts:
         yes = lambda m: "n/a" if m is None else ("yes" if m else "**no**")  # noqa: E731
