@@ -11,7 +11,9 @@ soil c and phi drawn at random) runs from scratch
   started here on 127.0.0.1, already running when the timer starts (as on a cluster);
 
 each wall time includes everything the user waits for (worker start-up, rollouts, one
-SQLite transaction per run), not the end report. Before timing, a 2-run sweep warms the
+SQLite transaction per run), not the end report. Local worker processes are new for
+each sweep and pay their first-call costs (numba's cache, the URDF: about 1 s each);
+Dask workers are long-lived, as on a cluster. Before timing, a 2-run sweep warms the
 caches (numba's on-disk cache, the OS page cache) and starts the fork server the local
 worker processes are forked from (a CLI call pays that once, about 1-3 s). With ``repeats`` > 1 the median is
 reported. Parallel efficiency = rate(N) / (N rate(local-1)). Beside it, from the CPU
@@ -95,8 +97,12 @@ class LocalDaskCluster:
             client.wait_for_workers(n, timeout=120)
 
     def _spawn(self, cmd, log):
+        # Own process group (to stop it cleanly) but the benchmark's session: with the
+        # kernel's autogroup scheduling, CPU is shared between sessions, and local worker
+        # processes share the benchmark's; separate sessions would hand the Dask workers
+        # a larger share of a loaded machine than the local ones get.
         self.procs.append(subprocess.Popen(cmd, stdout=open(log, "wb"), stderr=subprocess.STDOUT,
-                                           start_new_session=True))
+                                           process_group=0))
 
     def close(self):
         for p in reversed(self.procs):
