@@ -123,3 +123,18 @@ def test_drive_energy_estimate_matches_the_motor_torques():
     assert exact > 0.5
     print(f"drive energy: motor torques {exact:.4f} J, estimate from soil moments {estimate:.4f} J")
     assert estimate == pytest.approx(exact, rel=0.02)
+
+
+def test_the_package_docstring_example_runs(tmp_path, monkeypatch):
+    import textwrap
+
+    import rover_dyn.sweep as sweep
+
+    doc = sweep.__doc__
+    code = textwrap.dedent(doc.split("can be a dict::\n", 1)[1].split("\n\n", 1)[0])
+    monkeypatch.chdir(ROOT)  # the example's relative urdf path
+    code = code.replace('"out/my_sweep"', repr(str(tmp_path / "my_sweep")))
+    namespace = {}
+    exec(code, namespace)
+    rows = namespace["rows"]
+    assert len(rows) == 3 * 2 * 5 and all(r[1] == "ok" for r in rows)

@@ -10,7 +10,20 @@ Command line::
 
     rover-dyn sweep SPEC --out DIR [--workers N] [--scheduler ADDRESS] [--retry-failed]
 
-Re-running the same command resumes the sweep.
+Re-running the same command resumes the sweep. From Python, the spec can be a dict::
+
+    from rover_dyn.sweep import run_sweep, read_table
+    spec = {"base": {"urdf": "urdf/rover4.urdf", "soil": "jfr2007", "duration_s": 5.0,
+                     "dt": 0.01, "integrator": "implicit"},
+            "grid": {"steer_deg": [0, 10, 20], "slope_deg": [0, 10]},
+            "random": {"samples": 5, "soil.c": {"dist": "uniform", "low": 400, "high": 1200}},
+            "seed": 1, "metrics": ["final_x_m", "turning_radius_m", "stuck"]}
+    run_sweep(spec, "out/my_sweep", workers=2)          # or scheduler="tcp://host:8786"
+    rows = read_table("out/my_sweep")
+
+The format is documented in :mod:`.spec`, the database in :mod:`.store`, the metrics in
+:mod:`.metrics`. Examples: ``examples/sweep_*.yaml``; benchmark:
+``benchmarks/bench_sweep.py``.
 """
 from __future__ import annotations
 
