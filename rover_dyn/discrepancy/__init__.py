@@ -152,6 +152,8 @@ def demo(out_dir, data_dir=None, runs=None) -> dict:
                                                "heldout_rmse_before", "heldout_rmse_after", "noise_estimate",
                                                "explained_fraction", "flags", "ties")}
         summary[name]["candidates"] = [{k: d[k] for k in ("name", "outcome", "why")} for d in result["candidates"]]
+        summary[name]["calibrated_soil"] = result["final_fit"]["soil_first_group"]
+        summary[name]["parameters_at_bounds"] = result["final_fit"]["parameters_at_bounds"]
     tmp = out / ".summary.json.tmp"
     tmp.write_text(json.dumps(summary, indent=2))
     tmp.replace(out / "summary.json")
@@ -164,7 +166,8 @@ def demo(out_dir, data_dir=None, runs=None) -> dict:
         lines.append("| channel | held-out RMSE before | after | noise |\n|---|---|---|---|")
         for c in s["channels"]:
             lines.append(f"| {c} | {s['heldout_rmse_before'][c]:.4g} | {s['heldout_rmse_after'][c]:.4g} | {s['noise_estimate'][c]:.3g} |")
-        lines.append("")
+        lines.append("\nCalibrated soil (final model): " + ", ".join(f"{k} = {v:.4g}" for k, v in s["calibrated_soil"].items())
+                     + (f"; at bounds: {', '.join(s['parameters_at_bounds'])}" if s["parameters_at_bounds"] else "") + "\n")
         lines += [f"- {d['name']}: {d['outcome']} – {d['why']}" for d in s["candidates"]]
         lines.append(f"\nFull report: [{name}/report.md]({name}/report.md)\n")
     tmp = out / ".summary.md.tmp"
