@@ -206,6 +206,35 @@ def _jx_root(lo, hi, th_f, sin_f, kappa, g_lo, g_hi):
     return x
 
 
+@numba.njit(cache=True, inline="always", fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
+def _node(th, cth, sth, dth, sig, c, tanphi, r, r_s, th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam):
+    """Weighted integrands at one quadrature node: stresses (eqs. 8–10) and bulldozing (13–17)."""
+    tmax = c + sig * tanphi
+    jx = r_s * ((th_f - th) - kappa * (sin_f - sth))
+    if jx >= 0.0:
+        tx = tmax * (1.0 - math.exp(-jx / k_x))
+    else:
+        tx = -tmax * (1.0 - math.exp(jx / k_x))
+    if lat > 0.0:
+        ty = tmax * (1.0 - math.exp(-r_s * (th_f - th) * lat / k_y))
+    else:
+        ty = 0.0
+    txd = tx * dth
+    tyd = ty * dth
+    sgd = sig * dth
+    # Hegedus bulldozing on the side wall (eqs. 13, 14, 17)
+    hth = r * (cth - cos_f)
+    fs = 0.0
+    fsx = 0.0
+    fsz = 0.0
+    if hth > 0.0:
+        rb = D1 * (c * hth + D2 * gam * hth * hth)
+        fs = rb * (r - hth * cth) * dth
+        fsx = (r * cos_f + 0.5 * hth) * fs
+        fsz = r * sth * fs
+    return (txd * cth - sgd * sth, txd * sth + sgd * cth, txd, tyd, tyd * cth, tyd * sth, fs, fsx, fsz)
+
+
 @numba.njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
 def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
     for m in range(N_OUT):
@@ -303,71 +332,81 @@ def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
     ismx = 0.0
     ismz = 0.0
     nq = u.shape[0]
-    for seg in range(4):
-        if seg == 0:
-            lo, hi = e0, e1
-        elif seg == 1:
-            lo, hi = e1, e2
-        elif seg == 2:
-            lo, hi = e2, e3
-        else:
-            lo, hi = e3, th_f
-        span = hi - lo
-        if span <= 0.0:
-            continue
-        front = 0.5 * (lo + hi) >= th_m
-        # node map: cluster (quadratically) at the end where sigma -> 0
-        mode = 0
-        if hi == th_f:
-            mode = 1
-        elif lo == th_r:
-            mode = -1
+    if n_bp == 0:
+        # Common case: two segments, [th_m, th_f] and [th_r, th_m], both mapped quadratically.
+        # Node q of the rear segment has th_eq (eq. 6) equal to node q of the front one, so
+        # both share sigma: one loop over q evaluates the pair.
+        span_f = th_f - th_m
+        span_r = th_m - th_r
         for q in range(nq):
             uu = u[q]
-            if mode == 1:
-                th = hi - span * uu * uu
-                dth = 2.0 * span * uu * wq[q]
-            elif mode == -1:
-                th = lo + span * uu * uu
-                dth = 2.0 * span * uu * wq[q]
-            else:
-                th = lo + span * uu
-                dth = span * wq[q]
+            u2 = uu * uu
+            dw = 2.0 * uu * wq[q]
+            th = th_f - span_f * u2
             cth = math.cos(th)
-            sth = math.sin(th)
-            if front:
-                base = cth - cos_f
-            else:
-                th_eq = th_f - (th - th_r) / (th_m - th_r) * (th_f - th_m)
-                base = math.cos(th_eq) - cos_f
+            base = cth - cos_f
             if base <= 0.0:
                 sig = 0.0
             elif n_is_one:
                 sig = K * base
             else:
                 sig = K * base**n
-            tmax = c + sig * tanphi
-            jx = r_s * ((th_f - th) - kappa * (sin_f - sth))
-            if jx >= 0.0:
-                tx = tmax * (1.0 - math.exp(-jx / k_x))
+            for side in range(2):
+                if side == 0:
+                    dth = span_f * dw
+                else:
+                    th = th_r + span_r * u2
+                    dth = span_r * dw
+                    cth = math.cos(th)
+                a0, a1, a2, a3, a4, a5, a6, a7, a8 = _node(th, cth, math.sin(th), dth, sig, c, tanphi, r, r_s,
+                                                           th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam)
+                ix += a0; iz += a1; it += a2; iu += a3; imx += a4; imz += a5; isb += a6; ismx += a7; ismz += a8
+    else:
+        for seg in range(4):
+            if seg == 0:
+                lo, hi = e0, e1
+            elif seg == 1:
+                lo, hi = e1, e2
+            elif seg == 2:
+                lo, hi = e2, e3
             else:
-                tx = -tmax * (1.0 - math.exp(jx / k_x))
-            jy = r_s * (th_f - th) * lat
-            ty = tmax * (1.0 - math.exp(-jy / k_y))
-            ix += (tx * cth - sig * sth) * dth
-            iz += (tx * sth + sig * cth) * dth
-            it += tx * dth
-            iu += ty * dth
-            imx += ty * cth * dth
-            imz += ty * sth * dth
-            # Hegedus bulldozing on the side wall (eqs. 13, 14, 17)
-            hth = r * (cth - cos_f)
-            if hth > 0.0:
-                rb = D1 * (c * hth + D2 * gam * hth * hth)
-                dfs = rb * (r - hth * cth) * dth
-                isb += dfs
-                ismx += (r * cos_f + 0.5 * hth) * dfs
-                ismz += r * sth * dfs
+                lo, hi = e3, th_f
+            span = hi - lo
+            if span <= 0.0:
+                continue
+            front = 0.5 * (lo + hi) >= th_m
+            # node map: cluster (quadratically) at the end where sigma -> 0
+            mode = 0
+            if hi == th_f:
+                mode = 1
+            elif lo == th_r:
+                mode = -1
+            for q in range(nq):
+                uu = u[q]
+                if mode == 1:
+                    th = hi - span * uu * uu
+                    dth = 2.0 * span * uu * wq[q]
+                elif mode == -1:
+                    th = lo + span * uu * uu
+                    dth = 2.0 * span * uu * wq[q]
+                else:
+                    th = lo + span * uu
+                    dth = span * wq[q]
+                cth = math.cos(th)
+                if front:
+                    base = cth - cos_f
+                else:
+                    th_eq = th_f - (th - th_r) / (th_m - th_r) * (th_f - th_m)
+                    base = math.cos(th_eq) - cos_f
+                if base <= 0.0:
+                    sig = 0.0
+                elif n_is_one:
+                    sig = K * base
+                else:
+                    sig = K * base**n
+                a0, a1, a2, a3, a4, a5, a6, a7, a8 = _node(th, cth, math.sin(th), dth, sig, c, tanphi, r, r_s,
+                                                           th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam)
+                ix += a0; iz += a1; it += a2; iu += a3; imx += a4; imz += a5; isb += a6; ismx += a7; ismz += a8
     rb_area = r * b
     sgn = 1.0 if beta >= 0.0 else -1.0
     bull = p[P_BULL] * math.tanh(beta / p[P_BETAB])
