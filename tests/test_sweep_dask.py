@@ -4,7 +4,9 @@ on a cluster), found through a scheduler file.
 
 * the same sweep through ``--scheduler`` gives the local run's table, bit for bit;
 * SIGKILL a worker (nanny and worker process) mid-sweep: the runs it held are redone on
-  the other worker, the table is complete and equal to the local run's.
+  the other worker, the table is complete and equal to the local run's;
+* SIGKILL the coordinating process of a sweep on the cluster, re-run: nothing lost or
+  duplicated, the table equal to the local run's.
 """
 from __future__ import annotations
 
@@ -185,6 +187,53 @@ def _count(out: Path, worker: str) -> int:
         conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
         try:
             return conn.execute("SELECT count(*) FROM runs WHERE worker = ?", (worker,)).fetchone()[0]
+        finally:
+            conn.close()
+    except sqlite3.OperationalError:
+        return 0
+
+
+def test_sigkill_the_coordinator_of_a_dask_sweep_then_resume(tmp_path, cluster):
+    d = copy.deepcopy(SPEC)
+    d["runner_options"]["sleep_s"] = 0.1
+    d["grid"]["dt"] = [0.01]
+    n = 3 * 3 * 2
+    spec_path = tmp_path / "spec.yaml"
+    spec_path.write_text(yaml.safe_dump(d, sort_keys=False))
+    out = tmp_path / "dask"
+    proc = subprocess.Popen([sys.executable, "-m", "rover_dyn.sweep", str(spec_path), "--out", str(out),
+                             "--scheduler", cluster.address, "--no-progress"],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    deadline = time.monotonic() + 60
+    while _count_all(out) < 4:
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert time.monotonic() < deadline, "the sweep made no progress"
+        time.sleep(0.01)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=10)
+    conn = sqlite3.connect(out / "sweep.sqlite")
+    assert conn.execute("PRAGMA integrity_check").fetchone()[0] == "ok"
+    before = dict(conn.execute("SELECT run_index, finished_at FROM runs"))
+    conn.close()
+    assert 4 <= len(before) < n
+    summary = run_sweep(spec_path, out, scheduler=cluster.address, progress=False, report=False)
+    assert (summary.skipped, summary.ran) == (len(before), n - len(before))
+    conn = sqlite3.connect(out / "sweep.sqlite")
+    assert conn.execute("SELECT count(*), count(DISTINCT run_index) FROM runs").fetchone() == (n, n)
+    after = dict(conn.execute("SELECT run_index, finished_at FROM runs"))
+    assert {i: after[i] for i in before} == before
+    run_sweep(d, tmp_path / "local", workers=0, progress=False, report=False)
+    assert read_table(out, with_version=False) == read_table(tmp_path / "local", with_version=False)
+
+
+def _count_all(out: Path) -> int:
+    path = out / "sweep.sqlite"
+    if not path.exists():
+        return 0
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
+        try:
+            return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
         finally:
             conn.close()
     except sqlite3.OperationalError:
