@@ -274,3 +274,15 @@ def test_read_table_with_and_without_the_version(tmp_path):
     run_sweep(spec(), tmp_path, workers=0, progress=False, report=False)
     full, bare = read_table(tmp_path), read_table(tmp_path, with_version=False)
     assert [r[:4] + r[5:] for r in full] == bare and len(full[0]) == len(bare[0]) + 1
+
+
+def test_progress_bar_counts_runs_with_an_eta(tmp_path, capsys):
+    run_sweep(spec(), tmp_path / "a", workers=0, progress=True, report=False)
+    err = capsys.readouterr().err
+    assert "store-test" in err and "24/24" in err and "run/s" in err and "<" in err  # elapsed<remaining
+    # a resumed sweep starts the bar at the recorded count
+    conn = db(tmp_path / "a")
+    conn.execute("DELETE FROM runs WHERE run_index >= 20")
+    conn.commit()
+    run_sweep(spec(), tmp_path / "a", workers=0, progress=True, report=False)
+    assert "20/24" in capsys.readouterr().err
