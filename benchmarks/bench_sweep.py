@@ -21,9 +21,12 @@ time each run's thread used: ``cpu_s_per_run`` and ``busy`` = total CPU / (N wal
 share of the workers' wall time spent computing (below 1: overhead, or other load on
 the cores: the 1-minute load average is printed too). The tables of every case are
 compared (without the code-version column, printed on its own): they must be identical,
-bit for bit. One greppable line per case:
+bit for bit. A second workload, ``sleep``, runs the same number of runs of the closed-form
+stand-in runner sleeping ``sleep_s`` each: it uses no CPU, so its efficiency is the
+engine's own (start-up, scheduling, SQLite), unaffected by other load on the cores.
+One greppable line per case:
 
-    bench-sweep case=local-2 workers=2 runs=200 wall_s=... runs_per_min=... efficiency=... busy=... identical=True
+    bench-sweep workload=rollout case=local-2 workers=2 runs=200 wall_s=... runs_per_min=... efficiency=... busy=... identical=True
 
 Usage: ``python benchmarks/bench_sweep.py`` (200 runs of 5 s: about 10 minutes on two
 cores) or ``python benchmarks/bench_sweep.py --quick`` (10 runs of 1 s); results as JSON
@@ -145,15 +148,29 @@ def _versions() -> dict:
             "cores_available": len(os.sched_getaffinity(0)), "platform": platform.platform()}
 
 
+def sleep_spec(n: int, sleep_s: float) -> dict:
+    """``n`` runs of the closed-form stand-in runner, each sleeping ``sleep_s``: no CPU,
+    so its parallel efficiency is that of the engine alone (start-up, scheduling, one
+    SQLite transaction per run), whatever else loads the cores."""
+    return {"name": f"bench-sleep-{n}", "seed": 42,
+            "base": {"soil": "jfr2007", "duration_s": 5.0, "dt": 0.01},
+            "random": {"samples": n, "soil.c": {"dist": "uniform", "low": 400.0, "high": 1200.0}},
+            "metrics": ["final_x_m", "mean_slip", "stuck"],
+            "runner": "rover_dyn.sweep.runner:synthetic_run", "runner_options": {"sleep_s": sleep_s}}
+
+
 def run_benchmark(n: int = 200, duration_s: float = 5.0, dt: float = 0.01, integrator: str = "implicit",
-                  workers: int = 2, repeats: int = 1, out=None, echo=print) -> dict:
+                  workers: int = 2, repeats: int = 1, out=None, sleep_s: float = 0.05, echo=print) -> dict:
     from rover_dyn.sweep import read_table, run_sweep
 
-    spec = make_spec(n, duration_s, dt, integrator)
+    workloads = {"rollout": make_spec(n, duration_s, dt, integrator)}
+    if sleep_s > 0:
+        workloads["sleep"] = sleep_spec(n, sleep_s)
     results = {"versions": _versions(),
                "config": {"n": n, "duration_s": duration_s, "dt": dt, "integrator": integrator,
-                          "workers": workers, "repeats": repeats},
+                          "workers": workers, "repeats": repeats, "sleep_s": sleep_s},
                "cases": []}
+    tables = {}
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         tmp = Path(tmp)
         warm = make_spec(2, min(duration_s, 1.0), dt, integrator)
@@ -166,46 +183,46 @@ def run_benchmark(n: int = 200, duration_s: float = 5.0, dt: float = 0.01, integ
             cases = [("local-1", {"workers": 1}), (f"local-{workers}", {"workers": workers})]
             if cluster:
                 cases.append((f"dask-{workers}", {"scheduler": cluster.address}))
-            tables = {}
-            for name, kwargs in cases:
-                walls, cpus, loads = [], [], []
-                for r in range(repeats):
-                    d = tmp / f"{name}-{r}"
-                    t0 = time.perf_counter()
-                    summary = run_sweep(spec, d, progress=False, report=False, **kwargs)
-                    walls.append(time.perf_counter() - t0)
-                    loads.append(os.getloadavg()[0])
-                    cpus.append(_cpu_seconds(d))
-                    tables.setdefault(name, read_table(d))
-                wall = statistics.median(walls)
-                n_workers = kwargs.get("workers", workers)
-                case = {"case": name, "workers": n_workers, "runs": summary.n_runs,
+            for workload, spec in workloads.items():
+                for name, kwargs in cases:
+                    walls, cpus, loads = [], [], []
+                    for r in range(repeats):
+                        d = tmp / f"{workload}-{name}-{r}"
+                        t0 = time.perf_counter()
+                        summary = run_sweep(spec, d, progress=False, report=False, **kwargs)
+                        walls.append(time.perf_counter() - t0)
+                        loads.append(os.getloadavg()[0])
+                        cpus.append(_cpu_seconds(d))
+                        tables.setdefault((workload, name), read_table(d))
+                    wall = statistics.median(walls)
+                    n_workers = kwargs.get("workers", workers)
+                    results["cases"].append({
+                        "workload": workload, "case": name, "workers": n_workers, "runs": summary.n_runs,
                         "failed": summary.failed, "wall_s": wall, "walls_s": walls,
                         "runs_per_min": 60.0 * summary.n_runs / wall,
                         "cpu_s_per_run": statistics.median(cpus) / summary.n_runs,
                         # share of the workers' time spent computing runs (1: no overhead,
                         # no other load on the cores)
                         "busy_fraction": statistics.median(cpus) / (n_workers * wall),
-                        "loadavg_1min_after": loads}
-                results["cases"].append(case)
+                        "loadavg_1min_after": loads})
         finally:
             if cluster:
                 cluster.close()
-    base = results["cases"][0]
-    reference = tables["local-1"]
     for case in results["cases"]:
+        base = next(c for c in results["cases"] if c["workload"] == case["workload"] and c["case"] == "local-1")
+        table, reference = tables[(case["workload"], case["case"])], tables[(case["workload"], "local-1")]
         case["speedup"] = case["runs_per_min"] / base["runs_per_min"]
         case["efficiency"] = case["speedup"] / case["workers"]
-        table = tables[case["case"]]
         # compare the results without the version column (index 4), reported on its own
         case["rows_differing"] = sum(a[:4] + a[5:] != b[:4] + b[5:] for a, b in zip(table, reference))
         case["identical"] = len(table) == len(reference) and case["rows_differing"] == 0
         case["code_versions"] = sorted({row[4] for row in table})
-        echo(f"bench-sweep case={case['case']} workers={case['workers']} runs={case['runs']} "
-             f"failed={case['failed']} wall_s={case['wall_s']:.2f} runs_per_min={case['runs_per_min']:.1f} "
-             f"speedup={case['speedup']:.2f} efficiency={case['efficiency']:.2f} "
-             f"cpu_s_per_run={case['cpu_s_per_run']:.3f} busy={case['busy_fraction']:.2f} "
-             f"load={case['loadavg_1min_after'][0]:.1f} identical={case['identical']} code={','.join(case['code_versions'])}"
+        echo(f"bench-sweep workload={case['workload']} case={case['case']} workers={case['workers']} "
+             f"runs={case['runs']} failed={case['failed']} wall_s={case['wall_s']:.2f} "
+             f"runs_per_min={case['runs_per_min']:.1f} speedup={case['speedup']:.2f} "
+             f"efficiency={case['efficiency']:.2f} cpu_s_per_run={case['cpu_s_per_run']:.3f} "
+             f"busy={case['busy_fraction']:.2f} load={case['loadavg_1min_after'][0]:.1f} "
+             f"identical={case['identical']} code={','.join(case['code_versions'])}"
              + ("" if case["identical"] else f" rows_differing={case['rows_differing']}"))
     if len({v for c in results["cases"] for v in c["code_versions"]}) > 1:
         echo("bench-sweep WARNING: the rover_dyn sources changed during the benchmark; "
@@ -228,12 +245,15 @@ def main(argv=None) -> int:
     ap.add_argument("--integrator", default="implicit", help="rollout integrator (default implicit)")
     ap.add_argument("--workers", type=int, default=2, help="workers of the parallel cases (default 2)")
     ap.add_argument("--repeats", type=int, default=1)
+    ap.add_argument("--sleep-s", type=float, default=0.05,
+                    help="per-run sleep of the engine-only workload (0: skip it)")
     ap.add_argument("--quick", action="store_true", help="10 runs of 1 s, 1 repeat")
     ap.add_argument("--out", default=str(REPO / "out" / "bench_sweep.json"))
     args = ap.parse_args(argv)
     if args.quick:
         args.n, args.duration_s = 10, 1.0
-    run_benchmark(args.n, args.duration_s, args.dt, args.integrator, args.workers, args.repeats, args.out)
+    run_benchmark(args.n, args.duration_s, args.dt, args.integrator, args.workers, args.repeats, args.out,
+                  args.sleep_s)
     return 0
 
 
