@@ -95,3 +95,20 @@ def test_calibration_prior_from_single_wheel_report(tmp_path):
     bad.write_text("{}")
     with pytest.raises(DataError, match="not a single-wheel diagnosis report"):
         calibration_from_report(bad, "jfr2007")
+
+
+@pytest.mark.slow
+def test_null_log_names_nothing():
+    """The same manoeuvre with nothing hidden (log from the baseline model itself)."""
+    from rover_dyn.rollout import Scenario, build_system, simulate
+    sc = Scenario(urdf=URDF, duration_s=6.6, settle_s=0.5, steer_deg=10.0, wheel_speed_rad_s=1.0,
+                  effects=BASE, record_dt=0.01, integrator="implicit")
+    tr = simulate(sc)
+    system, steer = build_system(sc)
+    log = log_from_trajectory(tr, 1.0, steer)
+    rng = np.random.default_rng(1)
+    log.pose[:, :2] += 0.001 * rng.standard_normal((log.t.size, 2))
+    log.pose[:, 2] += 0.001 * rng.standard_normal(log.t.size)
+    res = diagnose_trajectory(log, system.vehicle, soil="jfr2007", baseline_effects=BASE,
+                              candidates=["bulldozing", "slip_sinkage", "shear_anisotropy"], integrator="implicit")
+    assert res["added_effects"] == [], res["candidates"]
