@@ -24,7 +24,6 @@ import numpy as np
 from scipy import stats
 
 from ..terramechanics.effects import EFFECTS
-from . import parameters as P
 
 IDENTIFIABILITY_MIN = 0.1
 SIGNATURE_STEP = 0.3

@@ -42,12 +42,12 @@ tie is reported with the shared family and what would separate them.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy import stats
 
-from ..terramechanics.effects import EFFECTS, parse_effects
+from ..terramechanics.effects import EFFECTS
 from . import parameters as P
 from .calibrate import ModelSpec, Predictor, fit, identifiability
 from .candidates import declared_lookalikes, lookalike_matrix, own_channels, screen

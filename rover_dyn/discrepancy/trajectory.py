@@ -233,7 +233,7 @@ class Shooter:
 
     def simulate(self, soil, wheel, effects) -> np.ndarray:
         """(n_seg, n_samples, 3) predicted relative motion (NaN rows if a segment diverges)."""
-        from ..control import Controller, Profile
+        from ..control import Controller
         from ..errors import DivergenceError
         from ..rollout import RoverSystem, run
         from ..terrain import parse_terrain

@@ -98,7 +98,7 @@ def diagnose(ds: Dataset, config: Config) -> tuple[dict, dict]:
                            "identifiability": ent["identifiability"], "outcome": ent["outcome"], "why": ent["why"],
                            "out_of_fold_error": ent.get("out_of_fold_error"), "delta_ic": ent.get("delta_ic"),
                            "step": ent["step"], "gates": ent.get("gates", {})})
-    order = {"named": 0, "tied": 1, "lost": 2, "failed_gates": 3, "not_refitted": 4, "screened_out": 5, "not_identifiable": 6}
+    order = {"named": 0, "tied": 1, "lost": 2, "failed_gates": 3, "not_identifiable": 4}
     candidates.sort(key=lambda d: (order.get(d["outcome"], 9), -d["score"]))
     result = {
         "data": ds.source, "n_rows": len(ds), "n_train_rows": int(sel.train.size), "n_heldout_rows": int(test.size),
