@@ -286,3 +286,19 @@ def test_progress_bar_counts_runs_with_an_eta(tmp_path, capsys):
     conn.commit()
     run_sweep(spec(), tmp_path / "a", workers=0, progress=True, report=False)
     assert "20/24" in capsys.readouterr().err
+
+
+def blas_threads_runner(base, params):
+    """Reports the BLAS thread count its process runs with (as the metric final_x_m)."""
+    from rover_dyn.sweep.runner import synthetic_run
+    out = synthetic_run(base, params)
+    out["final_x_m"] = float(os.environ.get("OPENBLAS_NUM_THREADS", "nan"))
+    return out
+
+
+def test_local_workers_run_single_threaded_blas(tmp_path, monkeypatch):
+    monkeypatch.syspath_prepend(str(Path(__file__).parent))
+    monkeypatch.delenv("OPENBLAS_NUM_THREADS", raising=False)
+    d = spec(runner="test_sweep_store:blas_threads_runner", runner_options={})
+    run_sweep(d, tmp_path, workers=2, progress=False, report=False)
+    assert {r[0] for r in db(tmp_path).execute("SELECT final_x_m FROM runs")} == {1.0}

@@ -29,6 +29,7 @@ from ..errors import RoverDynError
 from .runner import execute
 
 CRASH_LIMIT = 2
+_THREAD_VARIABLES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
 
 
 def default_workers() -> int:
@@ -53,6 +54,12 @@ def run_local(runs, runner: str, options: dict, workers: int, preload=()):
         for index, base, params in runs:
             yield execute(runner, options, index, base, params)
         return
+    # One BLAS/OpenMP thread per worker process, as Dask's nanny sets for its workers: the
+    # parallelism is across runs, and N processes x N BLAS threads oversubscribe the cores
+    # (measured: 2 workers on 2 cores ran no faster than 1). Read by the fork server when
+    # it starts and imports numpy; a value the user set is kept.
+    for name in _THREAD_VARIABLES:
+        os.environ.setdefault(name, "1")
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(["rover_dyn.sweep.runner", *preload])
     pending = list(reversed(runs))   # pop() from the end keeps index order
