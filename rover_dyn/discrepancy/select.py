@@ -130,12 +130,18 @@ class Selector:
             out = [x0, np.clip(x0 + pat, lo, hi), np.clip(x0 - pat, lo, hi)]
             return out[: self.cfg.n_starts]
         x = spec.embed(base, x_base)
+        new = {q.name for q in base.params}
         out = []
-        for frac in (0.5, 1.0):
+        # from the current fit with the effect at half and full typical size, and from the
+        # preset soil with the effect at typical size (the current calibration may sit in a
+        # corner that only the missing effect forced it into)
+        for frac, from_preset in ((0.5, False), (1.0, False), (1.0, True)):
             xs = x.copy()
             for j, p in enumerate(spec.params):
-                if p.name not in {q.name for q in base.params}:
+                if p.name not in new:
                     xs[j] = np.clip(p.null + frac * p.typical, p.lower, p.upper)
+                elif from_preset and p.effect is None:
+                    xs[j] = p.null
             out.append(xs)
         return out
 
