@@ -57,7 +57,7 @@ from .effects import ALL_EFFECTS, parse_effects
 #: Regularisation angle of the sign of the bulldozing force [rad].
 BULLDOZING_BETA_REF = math.radians(2.0)
 #: Gauss–Legendre nodes per segment (front and rear of th_m).
-N_NODES = 12
+N_NODES = 11
 
 # Packed parameter vector layout.
 P_R, P_B, P_C, P_TANPHI, P_KC, P_KPHI, P_N, P_GAMMA = 0, 1, 2, 3, 4, 5, 6, 7
