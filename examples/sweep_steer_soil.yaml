@@ -1,5 +1,6 @@
-# Steering and soil uncertainty on the seed's test bed (urdf/rover4.urdf): 5 s rollouts,
-# 4 steering angles x 3 slopes x 4 soil draws = 48 runs (about 1.5 s each on one core).
+# Steering, slope and soil uncertainty on the seed's test bed (urdf/rover4.urdf): 5 s
+# rollouts, 4 steering angles x 4 slopes x 4 soil draws = 64 runs (about 0.5 s each on
+# one core). At 30° the rover slides back: the stuck / not-stuck envelope in plots/.
 #   rover-dyn sweep examples/sweep_steer_soil.yaml --out out/sweep_steer_soil
 # Re-run the same command to resume; add --scheduler tcp://HOST:8786 to use a Dask cluster.
 name: steer-slope-soil
@@ -14,7 +15,7 @@ base:
   wheel_speed_rad_s: 0.4
 grid:
   steer_deg: [0, 10, 20, 30]
-  slope_deg: [0, 10, 20]
+  slope_deg: [0, 10, 20, 30]
 random:
   samples: 4
   soil.c: {dist: uniform, low: 400, high: 1200}                       # [Pa]

@@ -83,3 +83,20 @@ def test_energy_from_torque_and_speed_or_power():
     assert metrics.energy_J(traj) == pytest.approx(20.0)
     traj.meta = {}
     assert math.isnan(metrics.energy_J(traj))
+
+
+def test_sliding_back_down_a_slope_is_stuck_with_the_rim_speed():
+    n = 200
+    x = np.linspace(0, -0.15, n)  # wheels turning forwards, rover sliding backwards
+    traj = make_traj(x, np.zeros(n), np.zeros(n), slip=0.6)
+    assert metrics.stuck(traj, rim_speed=0.036) == 1.0
+    assert metrics.forward_progress_m(traj) == pytest.approx(-0.15)
+    # climbing at 0.2 of the rim speed: slow but not stuck; at 0.05: stuck
+    t_span = 10.0
+    slow = make_traj(np.linspace(0, 0.2 * 0.036 * t_span, n), np.zeros(n), np.zeros(n), slip=0.8)
+    assert metrics.stuck(slow, rim_speed=0.036) == 0.0
+    crawl = make_traj(np.linspace(0, 0.05 * 0.036 * t_span, n), np.zeros(n), np.zeros(n), slip=0.8)
+    assert metrics.stuck(crawl, rim_speed=0.036) == 1.0
+    # heading matters: moving sideways is no progress
+    sideways = make_traj(np.zeros(n), np.linspace(0, 0.3, n), np.zeros(n))
+    assert metrics.stuck(sideways, rim_speed=0.036) == 1.0

@@ -14,7 +14,7 @@ displacement along world x, ``final_yaw_deg`` its change of heading.
 | mean_slip            | -    | slip ratio averaged over wheels in contact and samples after the transient |
 | mean_slip_angle_deg  | deg  | slip angle averaged the same way |
 | max_sinkage_m        | m    | largest sinkage of any wheel |
-| stuck                | 0/1  | 1 when the mean slip of the last quarter is >= 0.9 (the rover moves at less than a tenth of the wheels' rim speed) or the base's mean speed there is below 1 mm/s |
+| stuck                | 0/1  | 1 when the forward progress (along the base heading) of the last quarter is below a tenth of the wheels' rim travel r omega t (sliding back counts), or below 1 mm/s; without the rim speed: mean slip there >= 0.9 |
 | energy_J             | J    | energy delivered by the drive motors, integral of sum(tau * omega) dt: from the torques the rollout records, else estimated from the soil moments about the axles (see :func:`energy_J`) |
 """
 from __future__ import annotations
@@ -96,13 +96,31 @@ def max_sinkage_m(traj) -> float:
     return float(np.max(traj.sinkage))
 
 
-def stuck(traj) -> float:
+def forward_progress_m(traj, part: slice = slice(None)) -> float:
+    """Distance travelled along the base's own heading [m] (negative: backwards, e.g.
+    sliding down a slope), sum of dx cos(yaw) + dy sin(yaw) over ``part`` of the samples."""
+    pose = traj.base_pose_planar()[part]
+    d = np.diff(pose[:, :2], axis=0)
+    yaw = pose[:-1, 2]
+    return float(np.sum(d[:, 0] * np.cos(yaw) + d[:, 1] * np.sin(yaw)))
+
+
+def stuck(traj, rim_speed: float | None = None) -> float:
+    """1 when the rover makes no headway in the last quarter of the run: its forward
+    progress there is below a tenth of what its wheels roll, ``rim_speed`` r |omega| [m/s]
+    times the time (sliding back counts as stuck), or below 1 mm/s. Without
+    ``rim_speed``: the mean slip there is >= 0.9, or the progress below 1 mm/s."""
     last = slice(int(0.75 * traj.n_samples), None)
-    slip_end = _in_contact_mean(traj.slip[last], traj.sinkage[last])
-    xy = traj.base_pose_planar()[last, :2]
     t = traj.t[last]
-    speed = float(np.linalg.norm(xy[-1] - xy[0]) / (t[-1] - t[0])) if t[-1] > t[0] else 0.0
-    return float((slip_end >= STUCK_SLIP) or speed < STUCK_SPEED)
+    span = float(t[-1] - t[0]) if len(t) > 1 else 0.0
+    if span <= 0.0:
+        return math.nan
+    progress = forward_progress_m(traj, last)
+    if progress < STUCK_SPEED * span:
+        return 1.0
+    if rim_speed is not None:
+        return float(progress < (1.0 - STUCK_SLIP) * rim_speed * span)
+    return float(_in_contact_mean(traj.slip[last], traj.sinkage[last]) >= STUCK_SLIP)
 
 
 def energy_used(t: np.ndarray, tau: np.ndarray, omega: np.ndarray) -> float:
@@ -170,8 +188,9 @@ METRICS = {
 DEFAULT_METRICS = tuple(METRICS)
 
 
-def compute(traj, names=DEFAULT_METRICS, vehicle=None) -> dict[str, float]:
-    """The named metrics of ``traj`` (see :data:`METRICS`); ``vehicle`` (optional) lets
-    ``energy_J`` estimate the drive energy when the rollout records no torques."""
-    return {name: (energy_J(traj, vehicle) if name == "energy_J" else METRICS[name](traj))
-            for name in names}
+def compute(traj, names=DEFAULT_METRICS, vehicle=None, rim_speed: float | None = None) -> dict[str, float]:
+    """The named metrics of ``traj`` (see :data:`METRICS`). Optional: ``vehicle`` lets
+    ``energy_J`` estimate the drive energy when the rollout records no torques;
+    ``rim_speed`` (r |omega| [m/s] of the command) is ``stuck``'s yardstick."""
+    special = {"energy_J": lambda: energy_J(traj, vehicle), "stuck": lambda: stuck(traj, rim_speed)}
+    return {name: (special[name]() if name in special else METRICS[name](traj)) for name in names}

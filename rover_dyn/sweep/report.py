@@ -93,8 +93,10 @@ def plot_metrics(store, spec, plot_dir: Path) -> list[Path]:
 
 
 def plot_stuck_envelope(store, spec, plot_dir: Path) -> Path | None:
-    """Stuck (red) / not stuck (green) / failed (grey) runs over the first two numeric
-    varied parameters (one parameter: along a line). None without a ``stuck`` metric."""
+    """The stuck / not-stuck envelope over the first two numeric varied parameters (one
+    parameter: along a line): at each distinct point, the share of its successful runs
+    that got stuck (colour, green 0 to red 1) and the counts "stuck/ok" (+ failed).
+    Random parameters give one point per run. None without a ``stuck`` metric."""
     if "stuck" not in spec.metrics:
         return None
     import matplotlib
@@ -107,22 +109,33 @@ def plot_stuck_envelope(store, spec, plot_dir: Path) -> Path | None:
         return None
     px = numeric[0]
     py = numeric[1] if len(numeric) > 1 else None
-    fig, ax = plt.subplots(figsize=(5, 4))
-    groups = {
-        "not stuck": ([r for r in rows if r["status"] == "ok" and r["stuck"] == 0], "tab:green", "o"),
-        "stuck": ([r for r in rows if r["status"] == "ok" and r["stuck"] == 1], "tab:red", "s"),
-        "failed": ([r for r in rows if r["status"] != "ok"], "grey", "x"),
-    }
-    for label, (group, color, marker) in groups.items():
-        if group:
-            ax.scatter([r[px] for r in group], [r[py] if py else 0.0 for r in group],
-                       c=color, marker=marker, s=30, label=f"{label} ({len(group)})")
+    cells: dict[tuple, list] = {}
+    for r in rows:
+        cells.setdefault((r[px], r[py] if py else 0.0), []).append(r)
+    fig, ax = plt.subplots(figsize=(5.5, 4.2))
+    xs, ys, shares = [], [], []
+    for (x, y), group in cells.items():
+        ok = [r for r in group if r["status"] == "ok" and r["stuck"] is not None]
+        failed = len(group) - len(ok)
+        if ok:
+            xs.append(x)
+            ys.append(y)
+            shares.append(sum(r["stuck"] for r in ok) / len(ok))
+        else:
+            ax.scatter([x], [y], marker="x", c="grey", s=40)
+        if len(group) > 1 or failed:
+            label = f"{sum(r['stuck'] for r in ok):g}/{len(ok)}" + (f" +{failed}x" if failed else "")
+            ax.annotate(label, (x, y), textcoords="offset points", xytext=(0, 8), ha="center", fontsize=7)
+    if xs:
+        sc = ax.scatter(xs, ys, c=shares, cmap="RdYlGn_r", vmin=0.0, vmax=1.0, s=60, edgecolors="k",
+                        linewidths=0.4)
+        fig.colorbar(sc, ax=ax, label="share of runs stuck")
     ax.set_xlabel(px)
     ax.set_ylabel(py or "")
     if not py:
         ax.set_yticks([])
-    ax.set_title(f"{spec.name}: stuck / not-stuck envelope", fontsize=9)
-    ax.legend(fontsize=8)
+    ax.set_title(f"{spec.name}: stuck / not-stuck envelope (labels: stuck/ok, +failed)", fontsize=9)
+    ax.margins(0.12)
     path = plot_dir / "stuck_envelope.png"
     _save(fig, path)
     plt.close(fig)

@@ -101,7 +101,18 @@ def run_one(base: dict, params: dict, metrics=None) -> dict:
         vehicle = _vehicle(str(scenario.urdf), json.dumps(scenario.roles), json.dumps(scenario.wheel_dims))
         scenario = scenario.replace(urdf=vehicle)
     traj = wheel_state_at_samples(simulate(scenario), scenario)
-    return metrics_mod.compute(traj, metrics or metrics_mod.DEFAULT_METRICS, vehicle=vehicle)
+    return metrics_mod.compute(traj, metrics or metrics_mod.DEFAULT_METRICS, vehicle=vehicle,
+                               rim_speed=_rim_speed(scenario, vehicle))
+
+
+def _rim_speed(scenario, vehicle) -> float | None:
+    """r |omega| [m/s] of the commanded wheel speed (mean over wheels); None when the
+    command is a time profile or the vehicle is unknown."""
+    omega = scenario.wheel_speed_rad_s
+    if vehicle is None or not isinstance(omega, (int, float, list, tuple, np.ndarray)):
+        return None
+    radius = float(np.mean([w.radius for w in vehicle.wheels]))
+    return radius * float(np.mean(np.abs(np.asarray(omega, dtype=float))))
 
 
 def wheel_state_at_samples(traj, scenario):
