@@ -2,7 +2,8 @@
 and two ``dask worker`` processes started here as separate processes (as users run them
 on a cluster), found through a scheduler file.
 
-* the same sweep through ``--scheduler`` gives the local run's table, bit for bit;
+* the same sweep through ``--scheduler`` gives the local run's table, bit for bit (with
+  the stand-in runner, and with real 1 s rollouts);
 * SIGKILL a worker (nanny and worker process) mid-sweep: the runs it held are redone on
   the other worker, the table is complete and equal to the local run's;
 * SIGKILL the coordinating process of a sweep on the cluster, re-run: nothing lost or
@@ -130,6 +131,15 @@ def test_scheduler_gives_the_local_table_bit_for_bit(tmp_path, cluster):
     again = run_sweep(SPEC, tmp_path / "dask", scheduler=str(cluster.scheduler_file), progress=False,
                       report=False)
     assert (again.skipped, again.ran) == (36, 0)
+
+    # real rollouts (examples/sweep_quick.yaml, 1 s each): the cluster's table is the
+    # in-process one, bit for bit, the diverging rk4 runs included
+    quick = Path(__file__).resolve().parents[1] / "examples" / "sweep_quick.yaml"
+    run_sweep(quick, tmp_path / "quick-dask", scheduler=cluster.address, progress=False, report=False)
+    run_sweep(quick, tmp_path / "quick-local", workers=0, progress=False, report=False)
+    table = read_table(tmp_path / "quick-dask", with_version=False)
+    assert table == read_table(tmp_path / "quick-local", with_version=False)
+    assert [r[1] for r in table].count("ok") == 2 and len(table) == 4
 
 
 def test_killed_worker_runs_are_redone_and_the_table_is_complete(tmp_path, cluster):
