@@ -836,6 +836,9 @@ class _Recorder:
         k = self.k
         if k >= self.t.shape[0]:
             return
+        # the wheel state of *this* (q, v): the work arrays hold the last evaluation, which an
+        # implicit or multi-stage step made elsewhere (the next step starts from it anyway)
+        system.wheel_wrenches(q, v)
         self.t[k] = t
         self.q[k] = q
         self.v[k] = v

@@ -238,3 +238,17 @@ def test_motors_track_commands_and_respect_torque_limits():
     q, v, _ = run(system, q, v, 0.0, 2.0, 1e-3)
     assert np.all(np.abs(system.controller.tau[system.drive_v]) <= 0.3 + 1e-12)
     assert np.all(v[[7, 9, 11, 13]] < 0.3)  # cannot reach the command
+
+
+@pytest.mark.parametrize("integrator,dt", [("semi_implicit", 1e-3), ("implicit", 1e-2)])
+def test_recorded_wheel_state_belongs_to_the_recorded_pose(integrator, dt):
+    """Per-wheel slip, sinkage and wrench at each sample are those of that sample's (q, v)."""
+    sc = Scenario(steer_deg=15.0, wheel_speed_rad_s=0.4, duration_s=2.0, settle_s=0.3, dt=dt,
+                  integrator=integrator, record_dt=0.1)
+    traj = simulate(sc)
+    system, _ = build_system(sc)
+    for k in range(1, traj.n_samples, 5):
+        system.wheel_wrenches(traj.q[k], traj.v[k])
+        assert np.allclose(system.slip, traj.slip[k], atol=1e-12)
+        assert np.allclose(system.sinkage, traj.sinkage[k], atol=1e-15)
+        assert np.allclose(system.force_world, traj.wrench[k, :, :3], atol=1e-9)
