@@ -206,6 +206,16 @@ def _jx_root(lo, hi, th_f, sin_f, kappa, g_lo, g_hi):
     return x
 
 
+@numba.njit(cache=True, inline="always")
+def _sigma(base, K, n, n_is_one):
+    """Normal stress K (cos th - cos th_f)^n (eqs. 5-7) from base = cos th - cos th_f."""
+    if base <= 0.0:
+        return 0.0
+    if n_is_one:
+        return K * base
+    return K * base**n
+
+
 @numba.njit(cache=True, inline="always", fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
 def _node(th, cth, sth, dth, sig, c, tanphi, r, r_s, th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam):
     """Weighted integrands at one quadrature node: stresses (eqs. 8–10) and bulldozing (13–17)."""
@@ -344,13 +354,7 @@ def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
             dw = 2.0 * uu * wq[q]
             th = th_f - span_f * u2
             cth = math.cos(th)
-            base = cth - cos_f
-            if base <= 0.0:
-                sig = 0.0
-            elif n_is_one:
-                sig = K * base
-            else:
-                sig = K * base**n
+            sig = _sigma(cth - cos_f, K, n, n_is_one)
             for side in range(2):
                 if side == 0:
                     dth = span_f * dw
@@ -398,12 +402,7 @@ def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
                 else:
                     th_eq = th_f - (th - th_r) / (th_m - th_r) * (th_f - th_m)
                     base = math.cos(th_eq) - cos_f
-                if base <= 0.0:
-                    sig = 0.0
-                elif n_is_one:
-                    sig = K * base
-                else:
-                    sig = K * base**n
+                sig = _sigma(base, K, n, n_is_one)
                 a0, a1, a2, a3, a4, a5, a6, a7, a8 = _node(th, cth, math.sin(th), dth, sig, c, tanphi, r, r_s,
                                                            th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam)
                 ix += a0; iz += a1; it += a2; iu += a3; imx += a4; imz += a5; isb += a6; ismx += a7; ismz += a8
