@@ -33,6 +33,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.linalg.lapack import dgesv as _dgesv
 import pinocchio as pin
 
 from .errors import UnknownNameError
@@ -85,9 +86,12 @@ def rk4(system, q, v, t, dt):
 
 def linearly_implicit_euler(system, q, v, t, dt):
     a, A_q, A_v = system.linearize(q, v, t)
-    nv = v.shape[0]
-    lhs = np.eye(nv) - dt * A_v - dt * dt * A_q
-    dv = np.linalg.solve(lhs, dt * (a + dt * (A_q @ v)))
+    lhs = -dt * A_v
+    lhs -= (dt * dt) * A_q
+    lhs.flat[:: lhs.shape[0] + 1] += 1.0  # I - dt A_v - dt^2 A_q
+    _, _, dv, info = _dgesv(lhs, dt * (a + dt * (A_q @ v)), overwrite_a=1, overwrite_b=1)
+    if info != 0:
+        dv = np.full_like(v, np.nan)  # singular step operator: caught by the divergence check
     v_next = v + dv
     return pin.integrate(system.model, q, v_next * dt), v_next
 

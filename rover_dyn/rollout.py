@@ -566,9 +566,12 @@ class RoverSystem:
         pin.computeABADerivatives(model, data, q, v, tau, self.fext)
         A_q = np.array(data.ddq_dq)
         A_v = np.array(data.ddq_dv)
-        Minv = np.array(data.Minv)
-        Minv = np.triu(Minv) + np.triu(Minv, 1).T
         nv = self.nv
+        Minv = np.array(data.Minv)  # upper triangle filled by Pinocchio: mirror it
+        lower = getattr(self, "_lower_indices", None)
+        if lower is None:
+            lower = self._lower_indices = np.tril_indices(nv, -1)
+        Minv[lower] = Minv.T[lower]
         dQ_dq = np.zeros((nv, nv))
         dQ_dv = np.zeros((nv, nv))
         if self.controller is not None:
