@@ -35,7 +35,8 @@ REFERENCE = ("semi_implicit", 1e-4)
 #: (integrator, dt) at the benchmark's dt: every registered integrator.
 AT_BENCH_DT = ("semi_implicit", "symplectic", "rk4", "implicit")
 #: Large steps: the implicit integrator (built for 10 ms) and the default one beyond 1 ms.
-LARGE_STEPS = (("implicit", 5e-3), ("implicit", 1e-2), ("implicit", 2e-2), ("implicit", 5e-2), ("implicit", 0.1),
+LARGE_STEPS = (("implicit", 5e-3), ("implicit", 1e-2), ("implicit", 2e-2), ("implicit", 5e-2), ("implicit", 0.0625),
+               ("implicit", 0.075), ("implicit", 0.08), ("implicit", 0.1),
                ("semi_implicit", 2e-3), ("semi_implicit", 5e-3))
 LARGE_STEPS_QUICK = (("implicit", 1e-2), ("implicit", 5e-2))
 TOLERANCE_M = 0.01
