@@ -173,8 +173,10 @@ class HeightMap(Terrain):
         return np.stack([-gx * inv, -gy * inv, inv], axis=-1)
 
     def describe(self):
+        # the heights themselves, so that a saved trajectory can redraw its terrain
         return {"kind": "heightmap", "shape": list(self._h.shape), "dx": self.dx, "dy": self.dy,
-                "x0": self.x0, "y0": self.y0, "min": float(self._h.min()), "max": float(self._h.max())}
+                "x0": self.x0, "y0": self.y0, "min": float(self._h.min()), "max": float(self._h.max()),
+                "heights": self._h.tolist()}
 
 
 def contact_geometry(terrain: Terrain, centers: np.ndarray, radius) -> tuple[np.ndarray, np.ndarray]:

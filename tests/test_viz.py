@@ -442,3 +442,21 @@ def test_cli_view_writes_html(viz_short_trajectory, tmp_path, capsys):
     assert "61 keyframes at 30 fps" in capsys.readouterr().out
     assert cli.main(["view", str(tmp_path / "missing.npz"), "--html", str(out)]) == 2
     assert "does not exist" in capsys.readouterr().err
+
+
+def test_heightmap_rollout_replays_from_its_npz_alone(tmp_path):
+    """A rollout on a height map carries its heights in meta, so the replay needs nothing else."""
+    from rover_dyn.rollout import Scenario, simulate
+    from rover_dyn.terrain import HeightMap
+    from rover_dyn.trajectory import Trajectory
+    from rover_dyn.viz import write_html
+
+    x = np.linspace(-1.0, 2.0, 16)
+    heights = 0.02 * np.sin(2.0 * x)[:, None] * np.ones((1, 12))
+    hm = HeightMap(heights=heights, dx=0.2, dy=0.2, x0=-1.0, y0=-1.1)
+    traj = simulate(Scenario(terrain=hm, wheel_speed_rad_s=0.4, duration_s=0.5, settle_s=0.2, record_dt=0.05))
+    path = traj.save_npz(tmp_path / "hm.npz")
+    loaded = Trajectory.load_npz(path)
+    html = tmp_path / "hm.html"
+    write_html(loaded, html)
+    assert html.stat().st_size > 100_000
