@@ -892,7 +892,7 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
     """Integrate from (q0, v0) at t0 for ``duration`` [s]; returns (q, v, steps).
 
     Every ``check_every`` steps: the state must be finite, the kinetic energy below
-    ``energy_limit`` and the velocity free of step-frequency chatter (a numerically unstable
+    ``energy_limit``, every drive joint within 3x its URDF velocity limit, and the velocity free of step-frequency chatter (a numerically unstable
     mode that saturates instead of blowing up: two consecutive increments of opposite
     direction, not decaying, for CHATTER_CHECKS checks in a row). Linear checks every simulated
     second: explicit methods against their stability region (:meth:`RoverSystem.stability_limit`);
@@ -911,6 +911,11 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
     chatter_count = 0
     chatter_amp = 0.0
     dt_max = float("nan")
+    # runaway wheels: a drive joint spinning beyond 3x its URDF velocity limit is a numerical
+    # mode (its kinetic energy is too small for the energy bound to notice)
+    spin_idx = np.array([w.idx_v for w in system.vehicle.wheels], dtype=np.int64)
+    spin_lim = np.asarray(system.model.velocityLimit)[spin_idx] if spin_idx.size else np.zeros(0)
+    spin_bound = np.where(np.isfinite(spin_lim) & (spin_lim > 0), 3.0 * spin_lim, np.inf)
     try:
         for i in range(n):
             t = t0 + i * dt
@@ -923,6 +928,11 @@ def run(system: RoverSystem, q0, v0, t0: float, duration: float, dt: float, inte
             if (i + 1) % check_every == 0 or i == n - 1:
                 if not (np.isfinite(v).all() and np.isfinite(q).all()):
                     raise DivergenceError("non-finite state")
+                runaway = np.abs(v[spin_idx]) > spin_bound
+                if runaway.any():
+                    k = int(np.argmax(runaway))
+                    raise DivergenceError(f"wheel {system.vehicle.wheels[k].name} spins at {v[spin_idx[k]]:.4g} rad/s, "
+                                          f"beyond 3x its velocity limit {spin_lim[k]:.4g} rad/s")
                 ke = system.kinetic_energy(q, v)
                 if ke > energy_limit:
                     raise DivergenceError(f"kinetic energy {ke:.4g} J exceeds the bound {energy_limit:.4g} J")

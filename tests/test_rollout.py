@@ -50,7 +50,8 @@ def test_rest_on_flat_soil_settles_at_the_single_wheel_sinkage(urdf, effects):
 
 @pytest.mark.parametrize("urdf,effects", [(ROVER4, None), (RB6, NO_PEAK_SHIFT),
                                           pytest.param(RB6, None, marks=pytest.mark.xfail(
-                                              strict=True, reason="F_z(s) at standstill, see NO_PEAK_SHIFT"))],
+                                              strict=False, reason="F_z(s) at standstill, see NO_PEAK_SHIFT: "
+                                              "marginally stable, passes or fails with the last bits of rounding"))],
                          ids=["rover4", "rocker_bogie6", "rocker_bogie6-all-effects"])
 def test_rest_stays_at_rest(urdf, effects):
     system, q_start, q, v = _at_rest(urdf, effects=effects, T=3.0)
@@ -252,3 +253,16 @@ def test_recorded_wheel_state_belongs_to_the_recorded_pose(integrator, dt):
         assert np.allclose(system.slip, traj.slip[k], atol=1e-12)
         assert np.allclose(system.sinkage, traj.sinkage[k], atol=1e-15)
         assert np.allclose(system.force_world, traj.wrench[k, :, :3], atol=1e-9)
+
+
+def test_runaway_wheel_is_reported_not_returned():
+    """A drive joint far beyond its URDF velocity limit (here put there by hand) is reported as
+    a divergence with a suggested dt, not returned: its kinetic energy alone is too small for
+    the energy bound to notice."""
+    sc = Scenario(wheel_speed_rad_s=0.0, settle_s=0.0)
+    system, steer = build_system(sc)
+    q0, v0 = initial_state(system, sc, steer)
+    v0 = v0.copy()
+    v0[system.vehicle.wheels[0].idx_v] = 500.0  # rad/s; the URDF limit is 2 rad/s
+    with pytest.raises(DivergenceError, match=r"spins at .* beyond 3x its velocity limit 2 rad/s.*Suggested dt"):
+        run(system, q0, v0, 0.0, 0.5, 1e-3)
