@@ -28,3 +28,4 @@ bench: $(STAMP)
 
 clean:
 	rm -rf $(OUT) .pytest_cache
+	find rover_dyn -name '*.nbi' -delete -o -name '*.nbc' -delete
