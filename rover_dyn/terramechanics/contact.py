@@ -38,6 +38,9 @@ Choices made explicit:
   where sigma -> 0 like (distance)^n, so n < 1 converges fast too.
   ``N_NODES`` per segment meets 0.1 % against a converged reference (tests).
 * h <= 0: the wheel is off the ground and every output is 0. h >= r is an error.
+* Compiled without fastmath: with it, a kernel compiled in one process and the cached copy
+  loaded by another differed in the last bits, and sweeps must match bit for bit across
+  engines (tested cold in CI).
 * One-sided support: at vanishing sinkage (h/r below ~1e-6 to 1e-2, cohesive soils at
   full slip) the cohesive shear behind the bottom dead centre makes the integral of F_z
   slightly negative; the soil cannot pull the wheel down, so F_z = max(F_z, 0) there.
@@ -206,7 +209,7 @@ def _jx_root(lo, hi, th_f, sin_f, kappa, g_lo, g_hi):
     return x
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _sigma(base, K, n, n_is_one):
     """Normal stress K (cos th - cos th_f)^n (eqs. 5-7) from base = cos th - cos th_f."""
     if base <= 0.0:
@@ -216,7 +219,7 @@ def _sigma(base, K, n, n_is_one):
     return K * base**n
 
 
-@numba.njit(cache=True, inline="always", fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
+@numba.njit(cache=True)
 def _node(th, cth, sth, dth, sig, c, tanphi, r, r_s, th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam):
     """Weighted integrands at one quadrature node: stresses (eqs. 8–10) and bulldozing (13–17)."""
     tmax = c + sig * tanphi
@@ -245,7 +248,7 @@ def _node(th, cth, sth, dth, sig, c, tanphi, r, r_s, th_f, cos_f, sin_f, kappa, 
     return (txd * cth - sgd * sth, txd * sth + sgd * cth, txd, tyd, tyd * cth, tyd * sth, fs, fsx, fsz)
 
 
-@numba.njit(cache=True, fastmath={"nsz", "arcp", "contract", "afn", "reassoc"})
+@numba.njit(cache=True)  # no fastmath: bit-identical in every process (sweeps)
 def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
     for m in range(N_OUT):
         out[k, m] = 0.0
