@@ -38,9 +38,9 @@ Choices made explicit:
   where sigma -> 0 like (distance)^n, so n < 1 converges fast too.
   ``N_NODES`` per segment meets 0.1 % against a converged reference (tests).
 * h <= 0: the wheel is off the ground and every output is 0. h >= r is an error.
-* Compiled without fastmath: with it, a kernel compiled in one process and the cached copy
-  loaded by another differed in the last bits, and sweeps must match bit for bit across
-  engines (tested cold in CI).
+* Compiled without fast-math (:data:`FASTMATH`): with it, a kernel compiled in one process
+  and the cached copy loaded by another differed in the last bits, and sweeps must match
+  bit for bit across engines (tested on a cold cache, as in CI).
 * One-sided support: at vanishing sinkage (h/r below ~1e-6 to 1e-2, cohesive soils at
   full slip) the cohesive shear behind the bottom dead centre makes the integral of F_z
   slightly negative; the soil cannot pull the wheel down, so F_z = max(F_z, 0) there.
@@ -59,6 +59,10 @@ from .effects import ALL_EFFECTS, parse_effects
 
 #: Regularisation angle of the sign of the bulldozing force [rad].
 BULLDOZING_BETA_REF = math.radians(2.0)
+#: No LLVM fast-math in the kernel: with "reassoc" or "afn" (worth ~12 % speed) a freshly
+#: compiled kernel and its cached copy loaded by another process differed in the last bits,
+#: and sweeps must match bit for bit across engines (tested on a cold cache, as in CI).
+FASTMATH = False
 #: Gauss–Legendre nodes per segment (front and rear of th_m).
 N_NODES = 11
 
@@ -219,7 +223,7 @@ def _sigma(base, K, n, n_is_one):
     return K * base**n
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, fastmath=FASTMATH)
 def _node(th, cth, sth, dth, sig, c, tanphi, r, r_s, th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam):
     """Weighted integrands at one quadrature node: stresses (eqs. 8–10) and bulldozing (13–17)."""
     tmax = c + sig * tanphi
@@ -248,7 +252,7 @@ def _node(th, cth, sth, dth, sig, c, tanphi, r, r_s, th_f, cos_f, sin_f, kappa, 
     return (txd * cth - sgd * sth, txd * sth + sgd * cth, txd, tyd, tyd * cth, tyd * sth, fs, fsx, fsz)
 
 
-@numba.njit(cache=True)  # no fastmath: bit-identical in every process (sweeps)
+@numba.njit(cache=True, fastmath=FASTMATH)
 def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
     for m in range(N_OUT):
         out[k, m] = 0.0
