@@ -224,16 +224,18 @@ def _sigma(base, K, n, n_is_one):
 
 
 @numba.njit(cache=True, fastmath=FASTMATH)
-def _node(th, cth, sth, dth, sig, c, tanphi, r, r_s, th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam):
+def _node(th, cth, sth, dth, sig, c, tanphi, r, th_f, cos_f, sin_f, kappa, rsx, lat_y, D1, D2, gam):
     """Weighted integrands at one quadrature node: stresses (eqs. 8–10) and bulldozing (13–17)."""
     tmax = c + sig * tanphi
-    jx = r_s * ((th_f - th) - kappa * (sin_f - sth))
-    if jx >= 0.0:
-        tx = tmax * (1.0 - math.exp(-jx / k_x))
+    # j_x / k_x = (r_s / k_x) [(th_f - th) - kappa (sin th_f - sin th)]   (eq. 9)
+    ex = rsx * ((th_f - th) - kappa * (sin_f - sth))
+    if ex >= 0.0:
+        tx = tmax * (1.0 - math.exp(-ex))
     else:
-        tx = -tmax * (1.0 - math.exp(jx / k_x))
-    if lat > 0.0:
-        ty = tmax * (1.0 - math.exp(-r_s * (th_f - th) * lat / k_y))
+        tx = -tmax * (1.0 - math.exp(ex))
+    # j_y / k_y = (r_s lat / k_y) (th_f - th)   (eq. 10, lat = (1 - s) tan beta)
+    if lat_y > 0.0:
+        ty = tmax * (1.0 - math.exp(-lat_y * (th_f - th)))
     else:
         ty = 0.0
     txd = tx * dth
@@ -339,6 +341,8 @@ def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
         e2, e3 = e3, e2
         if e2 < e1:
             e1, e2 = e2, e1
+    rsx = r_s / k_x
+    lat_y = r_s * lat / k_y
     ix = 0.0   # ∫ tau_x cos - sigma sin
     iz = 0.0   # ∫ tau_x sin + sigma cos
     it = 0.0   # ∫ tau_x
@@ -369,8 +373,8 @@ def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
                     th = th_r + span_r * u2
                     dth = span_r * dw
                     cth = math.cos(th)
-                a0, a1, a2, a3, a4, a5, a6, a7, a8 = _node(th, cth, math.sin(th), dth, sig, c, tanphi, r, r_s,
-                                                           th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam)
+                a0, a1, a2, a3, a4, a5, a6, a7, a8 = _node(th, cth, math.sin(th), dth, sig, c, tanphi, r,
+                                                           th_f, cos_f, sin_f, kappa, rsx, lat_y, D1, D2, gam)
                 ix += a0; iz += a1; it += a2; iu += a3; imx += a4; imz += a5; isb += a6; ismx += a7; ismz += a8
     else:
         for seg in range(4):
@@ -410,8 +414,8 @@ def _one_wheel(p, s, beta, h, lat, u, wq, out, k):
                     th_eq = th_f - (th - th_r) / (th_m - th_r) * (th_f - th_m)
                     base = math.cos(th_eq) - cos_f
                 sig = _sigma(base, K, n, n_is_one)
-                a0, a1, a2, a3, a4, a5, a6, a7, a8 = _node(th, cth, math.sin(th), dth, sig, c, tanphi, r, r_s,
-                                                           th_f, cos_f, sin_f, kappa, lat, k_x, k_y, D1, D2, gam)
+                a0, a1, a2, a3, a4, a5, a6, a7, a8 = _node(th, cth, math.sin(th), dth, sig, c, tanphi, r,
+                                                           th_f, cos_f, sin_f, kappa, rsx, lat_y, D1, D2, gam)
                 ix += a0; iz += a1; it += a2; iu += a3; imx += a4; imz += a5; isb += a6; ismx += a7; ismz += a8
     rb_area = r * b
     sgn = 1.0 if beta >= 0.0 else -1.0
