@@ -292,26 +292,17 @@ def summarize(cases: list[dict]) -> dict:
             xc, yc = series(what, solver, f"cpu_{metric}")
             if len(xc) >= 2:  # process CPU time: the time this process actually ran
                 out[f"exponent_{what}_{solver}_cpu"] = fit_exponent(xc, yc)
-        xa, ya = series(what, "aba", metric)
-        xd, yd = series(what, "dense", metric)
-        ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
         key = "speedup" if what == "step" else "fd_speedup"
-        if ratios:
-            out[f"{key}_min"] = min(ratios)
-            out[f"{key}_at_max"] = ratios[-1]
-            out[f"{key}_at_max_wheels"] = xa[-1]
-        xa, ya = series(what, "aba", f"{metric}_best")
-        xd, yd = series(what, "dense", f"{metric}_best")
-        ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
-        if ratios:
-            out[f"{key}_min_best"] = min(ratios)
-            out[f"{key}_at_max_best"] = ratios[-1]
-        xa, ya = series(what, "aba", f"cpu_{metric}")
-        xd, yd = series(what, "dense", f"cpu_{metric}")
-        ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
-        if ratios:
-            out[f"{key}_min_cpu"] = min(ratios)
-            out[f"{key}_at_max_cpu"] = ratios[-1]
+        # median, fastest repeat, CPU time: the same ratios for each timing column
+        for column, suffix in ((metric, ""), (f"{metric}_best", "_best"), (f"cpu_{metric}", "_cpu")):
+            xa, ya = series(what, "aba", column)
+            xd, yd = series(what, "dense", column)
+            ratios = [d / a for wa, a, wd, d in zip(xa, ya, xd, yd) if wa == wd]
+            if ratios:
+                out[f"{key}_min{suffix}"] = min(ratios)
+                out[f"{key}_at_max{suffix}"] = ratios[-1]
+                if not suffix:
+                    out[f"{key}_at_max_wheels"] = xa[-1]
     xa, ya = series("fd", "aba", "us_per_call")
     xl, yl = series("fd", "dense_lean", "us_per_call")
     if xl and xl == xa:
