@@ -244,3 +244,22 @@ def shared_data() -> Path:
     if not SHARED_DATA.is_dir():
         pytest.skip(f"measured data not found at {SHARED_DATA} (the shared folder sits beside the repo)")
     return SHARED_DATA
+
+
+def sweep_rows_now(out, worker=None) -> int:
+    """Rows recorded so far in a sweep's database, optionally by one worker (read-only; 0
+    before it exists)."""
+    import sqlite3
+    path = Path(out) / "sweep.sqlite"
+    if not path.exists():
+        return 0
+    try:
+        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
+        try:
+            if worker is None:
+                return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
+            return conn.execute("SELECT count(*) FROM runs WHERE worker = ?", (worker,)).fetchone()[0]
+        finally:
+            conn.close()
+    except sqlite3.OperationalError:  # tables not created yet
+        return 0

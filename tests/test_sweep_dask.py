@@ -29,6 +29,8 @@ distributed = pytest.importorskip("distributed")
 from rover_dyn import cli  # noqa: E402
 from rover_dyn.sweep import read_table, run_sweep  # noqa: E402
 
+from conftest import sweep_rows_now  # noqa: E402
+
 DASK = str(Path(sys.executable).with_name("dask"))
 
 SPEC = {
@@ -142,17 +144,23 @@ def test_scheduler_gives_the_local_table_bit_for_bit(tmp_path, cluster):
     assert [r[1] for r in table].count("ok") == 2 and len(table) == 4
 
 
-def test_killed_worker_runs_are_redone_and_the_table_is_complete(tmp_path, cluster):
+def _start_dask_sweep(tmp_path, cluster, sleep_s):
+    """A stand-in sweep of 18 runs (one dt) started through the CLI on the cluster, as its own
+    process group: (spec dict, spec path, out dir, process, number of runs)."""
     d = copy.deepcopy(SPEC)
-    d["runner_options"]["sleep_s"] = 0.25
+    d["runner_options"]["sleep_s"] = sleep_s
     d["grid"]["dt"] = [0.01]
-    n = 3 * 3 * 2
     spec_path = tmp_path / "spec.yaml"
     spec_path.write_text(yaml.safe_dump(d, sort_keys=False))
     out = tmp_path / "dask"
     proc = subprocess.Popen([sys.executable, "-m", "rover_dyn.sweep", str(spec_path), "--out", str(out),
                              "--scheduler", cluster.address, "--no-progress"],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    return d, spec_path, out, proc, 3 * 3 * 2
+
+
+def test_killed_worker_runs_are_redone_and_the_table_is_complete(tmp_path, cluster):
+    d, spec_path, out, proc, n = _start_dask_sweep(tmp_path, cluster, sleep_s=0.25)
     try:
         addresses = cluster.worker_addresses()
         victim, survivor = addresses["w0"], addresses["w1"]
@@ -163,10 +171,10 @@ def test_killed_worker_runs_are_redone_and_the_table_is_complete(tmp_path, clust
                 assert proc.poll() is None, proc.stderr.read().decode()
                 assert time.monotonic() < deadline, "the sweep made no progress on w0"
                 held = list(client.processing(workers=[victim])[victim])
-                if held and _count(out, victim) >= 1:
+                if held and sweep_rows_now(out, victim) >= 1:
                     break
                 time.sleep(0.02)
-            done_by_victim = _count(out, victim)
+            done_by_victim = sweep_rows_now(out, victim)
             cluster.kill("w0")
         assert proc.wait(timeout=120) == 0, proc.stderr.read().decode()
     finally:
@@ -189,33 +197,12 @@ def test_killed_worker_runs_are_redone_and_the_table_is_complete(tmp_path, clust
     assert read_table(out, with_version=False) == read_table(reference, with_version=False)
 
 
-def _count(out: Path, worker: str) -> int:
-    path = out / "sweep.sqlite"
-    if not path.exists():
-        return 0
-    try:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
-        try:
-            return conn.execute("SELECT count(*) FROM runs WHERE worker = ?", (worker,)).fetchone()[0]
-        finally:
-            conn.close()
-    except sqlite3.OperationalError:
-        return 0
 
 
 def test_sigkill_the_coordinator_of_a_dask_sweep_then_resume(tmp_path, cluster):
-    d = copy.deepcopy(SPEC)
-    d["runner_options"]["sleep_s"] = 0.1
-    d["grid"]["dt"] = [0.01]
-    n = 3 * 3 * 2
-    spec_path = tmp_path / "spec.yaml"
-    spec_path.write_text(yaml.safe_dump(d, sort_keys=False))
-    out = tmp_path / "dask"
-    proc = subprocess.Popen([sys.executable, "-m", "rover_dyn.sweep", str(spec_path), "--out", str(out),
-                             "--scheduler", cluster.address, "--no-progress"],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
+    d, spec_path, out, proc, n = _start_dask_sweep(tmp_path, cluster, sleep_s=0.1)
     deadline = time.monotonic() + 60
-    while _count_all(out) < 4:
+    while sweep_rows_now(out) < 4:
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline, "the sweep made no progress"
         time.sleep(0.01)
@@ -236,15 +223,3 @@ def test_sigkill_the_coordinator_of_a_dask_sweep_then_resume(tmp_path, cluster):
     assert read_table(out, with_version=False) == read_table(tmp_path / "local", with_version=False)
 
 
-def _count_all(out: Path) -> int:
-    path = out / "sweep.sqlite"
-    if not path.exists():
-        return 0
-    try:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
-        try:
-            return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
-        finally:
-            conn.close()
-    except sqlite3.OperationalError:
-        return 0

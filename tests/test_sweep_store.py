@@ -21,6 +21,8 @@ import yaml
 from rover_dyn.sweep import SweepDirectoryError, load_spec, read_table, run_sweep
 from rover_dyn.sweep.store import SweepStore
 
+from conftest import sweep_rows_now
+
 SPEC = {
     "name": "store-test",
     "seed": 5,
@@ -153,18 +155,6 @@ def _start_sweep(spec_path, out, workers=2):
         stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, start_new_session=True)
 
 
-def _rows_now(out) -> int:
-    path = Path(out) / "sweep.sqlite"
-    if not path.exists():
-        return 0
-    try:
-        conn = sqlite3.connect(f"file:{path}?mode=ro", uri=True, timeout=5)
-        try:
-            return conn.execute("SELECT count(*) FROM runs").fetchone()[0]
-        finally:
-            conn.close()
-    except sqlite3.OperationalError:  # tables not created yet
-        return 0
 
 
 def _group_members(pgid: int) -> list[int]:
@@ -188,7 +178,7 @@ def test_sigkill_part_way_then_resume_loses_and_duplicates_nothing(tmp_path, kil
     out = tmp_path / "killed"
     proc = _start_sweep(spec_path, out)
     deadline = time.monotonic() + 60
-    while _rows_now(out) < kill_after:
+    while sweep_rows_now(out) < kill_after:
         assert proc.poll() is None, proc.stderr.read().decode()
         assert time.monotonic() < deadline, "the sweep made no progress"
         time.sleep(0.01)
