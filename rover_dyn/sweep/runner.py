@@ -100,7 +100,7 @@ def run_one(base: dict, params: dict, metrics=None) -> dict:
     if isinstance(scenario.urdf, (str, os.PathLike)):
         vehicle = _vehicle(str(scenario.urdf), json.dumps(scenario.roles), json.dumps(scenario.wheel_dims))
         scenario = scenario.replace(urdf=vehicle)
-    traj = wheel_state_at_samples(simulate(scenario), scenario)
+    traj = simulate(scenario)  # its wheel state is evaluated at each recorded (q, v)
     return metrics_mod.compute(traj, metrics or metrics_mod.DEFAULT_METRICS, vehicle=vehicle,
                                rim_speed=_rim_speed(scenario, vehicle))
 
@@ -119,10 +119,9 @@ def wheel_state_at_samples(traj, scenario):
     """``traj`` with its per-wheel arrays (slip, slip angle, sinkage, wrench, centres)
     evaluated at its own samples (q_k, v_k) by the contact law of the scenario.
 
-    The rollout records the wheel state of the last contact evaluation of each step,
-    which is the state before the step (semi-implicit Euler) or a finite-difference
-    probe (the implicit integrator); the metrics need the state the pose belongs to.
-    The contact law depends on (q, v) only, so this is exact.
+    :func:`rover_dyn.rollout.simulate` already records them so; this fills them in for a
+    trajectory assembled from poses alone (e.g. a custom recorder or a log). The contact
+    law depends on (q, v) only, so this is exact.
     """
     from ..rollout import build_system
 
