@@ -42,6 +42,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 from .errors import RoverDynError
+from .fileio import write_text_atomic
 
 SUITES = ("wheel", "rollout", "scaling")
 REPO = Path(__file__).resolve().parents[1]
@@ -450,12 +451,6 @@ def _jsonable(x):
     return x
 
 
-def _atomic_write(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def write_csv(path: Path, cases: list[dict]) -> None:
     keys, metrics = [], []
     for c in cases:
@@ -545,7 +540,7 @@ def write_report(path: Path, results: dict) -> None:
         for k, val in s["summary"].items():
             lines.append(f"- {k}: {_fmt(val) if isinstance(val, float) else val}")
         lines += ["", "![scaling](scaling.png)", ""]
-    _atomic_write(path, "\n".join(lines) + "\n")
+    write_text_atomic(path, "\n".join(lines) + "\n")
 
 
 def write_plots(out: Path, results: dict) -> list[str]:
@@ -661,7 +656,7 @@ def run_suites(suites, quick: bool = False, out=None, verbose: bool = True, comm
             write_csv(out / f"{tag}.csv", cases)
         results["csv"] = [f"{tag}.csv" for tag in by_tag]
         results["plots"] = write_plots(out, results)
-        _atomic_write(out / "results.json", json.dumps(_jsonable(results), indent=2))
+        write_text_atomic(out / "results.json", json.dumps(_jsonable(results), indent=2))
         write_report(out / "report.md", results)
         if verbose:
             print(f"# bench: wrote {out}/results.json, report.md, " + ", ".join(results["csv"])

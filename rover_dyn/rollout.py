@@ -42,6 +42,7 @@ import pinocchio as pin
 from . import integrators
 from .control import Controller, MotorGains
 from .errors import DivergenceError, ParameterError
+from .fileio import write_text_atomic
 from .soil import SoilParameters, WheelParameters, soil_preset
 from .terrain import Terrain, height_normal_nb, kernel_spec, parse_terrain
 from .trajectory import Trajectory
@@ -1041,9 +1042,7 @@ def _run_cli(args) -> int:
     traj.save_csv(out / "trajectory.csv")
     traj.save_npz(out / "trajectory.npz")
     summary = summarize(traj)
-    tmp = out / "summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2, default=str))
-    tmp.replace(out / "summary.json")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2, default=str))
     plot_trajectory(traj, out)
     print(f"simulate: {traj.n_samples} samples, end pose x = {summary['end_pose']['x_m']:.4f} m, "
           f"y = {summary['end_pose']['y_m']:.4f} m, yaw = {summary['end_pose']['yaw_deg']:.3f} deg; "

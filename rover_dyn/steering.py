@@ -73,6 +73,7 @@ import numpy as np
 
 from . import bicycle as bic
 from .errors import ParameterError, RoverDynError
+from .fileio import write_text_atomic
 from .soil import soil_preset, soil_preset_names
 
 #: A heading change below this in the steady window counts as straight driving [rad].
@@ -444,9 +445,7 @@ def _write_json(path: Path, obj) -> None:
             return [clean(v) for v in o]
         return o
 
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(json.dumps(clean(obj), indent=2, default=default))
-    tmp.replace(path)
+    write_text_atomic(path, json.dumps(clean(obj), indent=2, default=default))
 
 
 def _plt():

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from .errors import ParameterError
+from .fileio import write_text_atomic
 from .soil import WheelParameters, soil_preset, wheel_preset
 from .terramechanics import ContactModel, parse_effects, quasi_static_sinkage, wheel_forces
 from .terramechanics.effects import ALL_EFFECTS
@@ -109,18 +110,12 @@ def compare_measured(model: ContactModel, data) -> dict:
 
 # ---------------------------------------------------------------------------- output
 
-def _atomic_write_text(path: Path, text: str) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_text(text)
-    tmp.replace(path)
-
-
 def write_sweep_csv(result: SweepResult, path: Path) -> Path:
     keys = ["slip", "slip_angle_deg", "load_N", *OUTPUT_KEYS]
     lines = [",".join(keys)]
     for row in result.rows():
         lines.append(",".join(f"{row[k]:.10g}" for k in keys))
-    _atomic_write_text(path, "\n".join(lines) + "\n")
+    write_text_atomic(path, "\n".join(lines) + "\n")
     return path
 
 
@@ -264,7 +259,7 @@ def run_cli(args) -> int:
         out.mkdir(parents=True, exist_ok=True)
         write_sweep_csv(result, out / "wheel_sweep.csv")
         plot_sweep(result, out, measured, comparison)
-        _atomic_write_text(out / "wheel_summary.json", json.dumps(summary, indent=2))
+        write_text_atomic(out / "wheel_summary.json", json.dumps(summary, indent=2))
     if args.json:
         print(json.dumps(summary))
     else:

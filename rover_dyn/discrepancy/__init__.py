@@ -30,6 +30,7 @@ import os
 import sys
 from pathlib import Path
 
+from ..fileio import write_text_atomic
 from .select import Config  # noqa: F401
 from .workflow import diagnose, diagnose_csv  # noqa: F401
 
@@ -154,9 +155,7 @@ def demo(out_dir, data_dir=None, runs=None) -> dict:
         summary[name]["candidates"] = [{k: d[k] for k in ("name", "outcome", "why")} for d in result["candidates"]]
         summary[name]["calibrated_soil"] = result["final_fit"]["soil_first_group"]
         summary[name]["parameters_at_bounds"] = result["final_fit"]["parameters_at_bounds"]
-    tmp = out / ".summary.json.tmp"
-    tmp.write_text(json.dumps(summary, indent=2))
-    tmp.replace(out / "summary.json")
+    write_text_atomic(out / "summary.json", json.dumps(summary, indent=2))
     lines = ["# Discrepancy workflow on the real data\n"]
     for name, s in summary.items():
         if "skipped" in s:
@@ -170,9 +169,7 @@ def demo(out_dir, data_dir=None, runs=None) -> dict:
                      + (f"; at bounds: {', '.join(s['parameters_at_bounds'])}" if s["parameters_at_bounds"] else "") + "\n")
         lines += [f"- {d['name']}: {d['outcome']} – {d['why']}" for d in s["candidates"]]
         lines.append(f"\nFull report: [{name}/report.md]({name}/report.md)\n")
-    tmp = out / ".summary.md.tmp"
-    tmp.write_text("\n".join(lines))
-    tmp.replace(out / "summary.md")
+    write_text_atomic(out / "summary.md", "\n".join(lines))
     return summary
 
 
