@@ -59,3 +59,14 @@ def configure(package_dir: Path) -> Path | None:
     if numba is not None:  # imported before rover_dyn: its config has read the environment already
         numba.core.config.CACHE_DIR = str(path)
     return path
+
+
+def njit_no_runtime(fn):
+    """``numba.njit(cache=True)`` without numba's runtime (NRT), for a kernel that allocates
+    nothing, and calls nothing that does (no new arrays, no slice assignments: numba copies
+    the source of one): an array argument then costs ~30 ns to pass instead of ~60 ns (its
+    reference-counted record), for the run loop's kernels called a few times per step
+    (rover_dyn.dynamics measured it). A kernel that does allocate fails to compile."""
+    import numba
+
+    return numba.njit(cache=True, _nrt=False)(fn)  # type: ignore[call-overload]  # (_nrt: not in numba's stubs)

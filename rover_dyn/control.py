@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
+from ._numba_cache import njit_no_runtime
 from .errors import ParameterError
 
 #: Torque limit [N m] of a motor whose URDF joint gives no effort limit (0).
@@ -279,7 +280,7 @@ def _per_item(spec, n: int, field: str) -> list:
     return [Profile(spec)] * n
 
 
-@numba.njit(cache=True)
+@njit_no_runtime
 def _motor_torques(
     q,
     v,

@@ -52,6 +52,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from ._numba_cache import njit_no_runtime
 from .dynamics import quaternion_rotation
 from .errors import DivergenceError
 from .integrators import STIFF_METHOD, Method
@@ -148,7 +149,14 @@ def _hull_margin_area(px, py, cx, cy):
     hull points)."""
     n = px.size
     order = np.argsort(px + 1e-12 * py)  # x, then y
-    hull = np.empty(2 * n + 1, dtype=np.int64)
+    return _hull_chain(px, py, cx, cy, order, np.empty(2 * n + 1, dtype=np.int64))
+
+
+@numba.njit(cache=True)
+def _hull_chain(px, py, cx, cy, order, hull):
+    """:func:`_hull_margin_area` of the points taken in ``order`` (sorted by x, then y),
+    ``hull`` a work array of 2 n + 1 indices."""
+    n = px.size
     k = 0
     for rep in range(2):  # lower chain, then upper chain
         start = k
@@ -192,9 +200,27 @@ _C_MAP, _C_X0, _C_X1, _C_Y0, _C_Y1, _C_CONTACT, _C_E1, _C_E2, _C_G = 0, 1, 2, 3,
 _N_CONSTS = 15
 
 
-@numba.njit(cache=True)
+@njit_no_runtime
 def _clear_state(
-    q, v, vp, vp2, chatter_on, spin_idx, spin_bound, points_on, centers, radius, frames, com, ke, e_lim, slide, dt, c
+    q,
+    v,
+    vp,
+    vp2,
+    chatter_on,
+    spin_idx,
+    spin_bound,
+    points_on,
+    centers,
+    radius,
+    frames,
+    com,
+    ke,
+    e_lim,
+    slide,
+    dt,
+    c,
+    pts,
+    idx,
 ):
     """True when the state checks of :meth:`Monitor.check_state` all pass with room to spare
     (CLEAR_MARGIN): finite q and v, the base on the map, no wheel beyond its spin bound, the
@@ -203,7 +229,9 @@ def _clear_state(
     due), and a chatter amplitude of exactly 0 (``chatter_on``: step >= 2; vp, vp2 the two
     previous velocities). False: the Python checks decide. The base rotation is Eigen's
     ``toRotationMatrix`` of q[3:7] (x, y, z, w); ``com`` the centre of mass at q (used where
-    ``points_on``: gravity, contact points of >= 3 wheels); ``c``: Monitor._consts."""
+    ``points_on``: gravity, contact points of >= 3 wheels); ``c``: Monitor._consts; ``pts``
+    (3, W) and ``idx`` (3 W + 1) work arrays of the support polygon (its points and sort
+    keys; their order and the hull)."""
     for x in v:
         if not np.isfinite(x):
             return False
@@ -226,8 +254,9 @@ def _clear_state(
                 return False
         if points_on:
             n = centers.shape[0]
-            px = np.empty(n)
-            py = np.empty(n)
+            if pts.shape[1] < n or idx.shape[0] < 3 * n + 1:
+                return False
+            px, py, key = pts[0], pts[1], pts[2]
             e1, e2 = c[_C_E1 : _C_E1 + 3], c[_C_E2 : _C_E2 + 3]
             scale = 0.0
             for k in range(n):
@@ -243,7 +272,19 @@ def _clear_state(
             cx = com[0] * e1[0] + com[1] * e1[1] + com[2] * e1[2]
             cy = com[0] * e2[0] + com[1] * e2[1] + com[2] * e2[2]
             scale = max(scale, abs(cx), abs(cy))
-            margin, area = _hull_margin_area(px, py, cx, cy)
+            # np.argsort's order of _hull_margin_area by insertion (a tie or a NaN: the Python checks)
+            order = idx[:n]
+            for m in range(n):
+                key[m] = px[m] + 1e-12 * py[m]
+                j = m
+                while j > 0 and key[m] < key[order[j - 1]]:
+                    order[j] = order[j - 1]
+                    j -= 1
+                order[j] = m
+            for m in range(1, n):
+                if not key[order[m - 1]] < key[order[m]]:
+                    return False
+            margin, area = _hull_chain(px, py, cx, cy, order, idx[n:])
             if not (abs(area) > 2e-12 and margin > CLEAR_MARGIN * (1.0 + scale)):
                 return False
         # the horizontal speed of the base origin (Monitor._horizontal_speed)
@@ -288,9 +329,16 @@ def gravity_basis(system):
     if gn == 0.0:
         return None
     down = g / gn
-    e1 = np.cross(down, [1.0, 0.0, 0.0] if abs(down[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 = _cross(down, (1.0, 0.0, 0.0) if abs(down[0]) < 0.9 else (0.0, 1.0, 0.0))
     e1 /= np.linalg.norm(e1)
-    return e1, np.cross(down, e1)
+    return e1, _cross(down, e1)
+
+
+def _cross(a, b) -> np.ndarray:
+    """a x b of two 3-vectors: np.cross's products and differences (~1 us instead of ~8 us)."""
+    a0, a1, a2 = float(a[0]), float(a[1]), float(a[2])
+    b0, b1, b2 = float(b[0]), float(b[1]), float(b[2])
+    return np.array([a1 * b2 - a2 * b1, a2 * b0 - a0 * b2, a0 * b1 - a1 * b0])
 
 
 def stability_margin(system, q, basis=None) -> float:
@@ -351,6 +399,11 @@ class Monitor:
             nx, ny = np.asarray(terrain.heights).shape
             self._map = (terrain.x0, terrain.x0 + (nx - 1) * terrain.dx, terrain.y0, terrain.y0 + (ny - 1) * terrain.dy)
         self._consts = self._clear_consts()
+        # the support polygon's test in _clear_state: possible with contact and gravity, and its work arrays
+        self._points_possible = system.contact is not None and self._basis is not None
+        centers = getattr(system, "centers", None)
+        n = centers.shape[0] if centers is not None else 0
+        self._pts, self._idx = np.zeros((3, n)), np.zeros(3 * n + 1, dtype=np.int64)
         stab = method.stability
         self._every = max(1, int(round(1.0 / dt)))  # the stability check: once per simulated second
         if stab is None or system.contact is None:
@@ -398,7 +451,8 @@ class Monitor:
         """After step i: finite state, no runaway wheel, not tipped over, energy below the
         bound, no slide, no chatter (:meth:`check_state_reference`). A state that passes
         every check with room to spare is passed by one compiled call (:func:`_clear_state`,
-        with the centre of mass and the kinetic energy from Pinocchio as before); any other
+        with the centre of mass and the kinetic energy from Pinocchio as before, from one
+        forward pass where both are used); any other
         goes to :meth:`check_state_reference`, which decides and words the error."""
         system = self.system
         if (
@@ -408,15 +462,14 @@ class Monitor:
             and type(v_prev2) is np.ndarray
         ):
             centers = getattr(system, "centers", None)
-            points_on = (
-                system.contact is not None and self._basis is not None and centers is not None and centers.shape[0] >= 3
-            )
-            com = pin.centerOfMass(system.model, system.data, q) if points_on else self._g
-            ke = system.kinetic_energy(q, v)
-            if points_on:
-                radius, frames = system.radius, system.frames
+            if self._points_possible and centers is not None and centers.shape[0] >= 3:
+                # one forward pass with v for both: the numbers of centerOfMass(q) and kinetic_energy(q, v)
+                com = pin.centerOfMass(system.model, system.data, q, v)
+                ke = float(pin.computeKineticEnergy(system.model, system.data))
+                points_on, radius, frames = True, system.radius, system.frames
             else:
-                centers, radius, frames = _NO_POINTS
+                com, ke = self._g, system.kinetic_energy(q, v)
+                points_on, (centers, radius, frames) = False, _NO_POINTS
             if _clear_state(
                 q,
                 v,
@@ -435,6 +488,8 @@ class Monitor:
                 self.slide_speed,
                 self.dt,
                 self._consts,
+                self._pts,
+                self._idx,
             ):
                 self.chatter_count = 0  # the amplitude is 0 (chatter_amplitude)
                 self.chatter_amp = 0.0

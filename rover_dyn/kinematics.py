@@ -69,21 +69,22 @@ def wheel_geometry(vehicle: Vehicle, model: pin.Model) -> tuple[WheelGeometry, l
     a copy with other gravity) and the joint ids of the wheels' distinct parents."""
     wheels = vehicle.wheels
     jids = [w.joint_id for w in wheels]
+    # the joints' index tables (model.joints[j] builds a joint object per access, ~1 us)
+    idx_v, nv_of, parent_of = model.idx_vs, model.nvs, model.parents
     support = np.zeros((len(wheels), model.nv), dtype=np.bool_)
     for k, j in enumerate(jids):
         while j > 0:
-            jm = model.joints[j]
-            support[k, jm.idx_v : jm.idx_v + jm.nv] = True
-            j = model.parents[j]
-    parents = [model.parents[j] for j in jids]
+            support[k, idx_v[j] : idx_v[j] + nv_of[j]] = True
+            j = parent_of[j]
+    parents = [parent_of[j] for j in jids]
     parent_ids = sorted(set(parents))
     geo = []
     for w, j in zip(wheels, jids):
         X0 = model.jointPlacements[j]
-        geo.append(np.concatenate([w.axis_local, X0.rotation.reshape(-1), X0.translation, [float(model.joints[j].nq)]]))
+        geo.append(np.concatenate([w.axis_local, X0.rotation.reshape(-1), X0.translation, [float(model.nqs[j])]]))
     return WheelGeometry(
         parent_of=np.array([parent_ids.index(p) for p in parents], dtype=np.int64),
-        drive_q=np.array([model.joints[j].idx_q for j in jids], dtype=np.int64),
+        drive_q=np.array([model.idx_qs[j] for j in jids], dtype=np.int64),
         drive_geo=np.array(geo),
         support=support,
         axle_l=np.array([w.axle_local for w in wheels]),

@@ -29,21 +29,21 @@ from contextvars import ContextVar
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
-import numba
 import numpy as np
 import pinocchio as pin
 
 from . import integrators, models
+from ._numba_cache import njit_no_runtime
 from .control import Controller, MotorGains
 from .deformable import Deformable, SoilSnapshots, check_berm_fraction, check_cell, check_snapshot_every
 from .divergence import Monitor, PhysicalLimitError, energy_bound
-from .errors import DivergenceError, ParameterError, RoverDynError
+from .errors import DivergenceError, ParameterError
 from .fileio import jsonable
 from .linearize import DEFAULT_REUSE, REFRESH_REASONS, JacobianReuse
 from .soil import SoilParameters, WheelParameters, soil_preset
 from .system import VERTICAL_DAMPING, RoverSystem
 from .terrain import from_description
-from .terramechanics import ContactModel, quasi_static_sinkage
+from .terramechanics import ContactModel
 from .trajectory import Trajectory
 from .turning import STEADY_FRACTION, steady_window, turning_radius
 from .vehicle import Vehicle, load_vehicle
@@ -407,7 +407,7 @@ def steer_references(vehicle: Vehicle, steer_deg, pattern: str) -> np.ndarray:
         return np.radians(np.asarray(steer_deg, dtype=float))
     if not (isinstance(steer_deg, (int, float)) and math.isfinite(steer_deg) and abs(steer_deg) <= 90):
         raise ParameterError("steer_deg", steer_deg, "a finite angle in [-90, 90] deg", "Scenario")
-    data = vehicle.model.createData()
+    data = vehicle.data  # the vehicle's own work data (a new one is ~20 us)
     pin.forwardKinematics(vehicle.model, data, vehicle.q_reference)
     x = np.array([data.oMi[vehicle.model.getJointId(j)].translation[0] for j in names])
     d = math.radians(steer_deg)
@@ -425,31 +425,44 @@ def initial_state(system: RoverSystem, scenario: Scenario, steer: np.ndarray) ->
     q = vehicle.q_reference.copy()
     for j, d in zip(vehicle.steer_joints, steer):
         q[vehicle.joint_index_q(j)] = d
-    try:
-        h0 = (
-            float(quasi_static_sinkage(system.contact, system.mean_wheel_load())[0])
-            if system.contact is not None
-            else 0.0
-        )
-    except RoverDynError:  # the soil cannot carry the load: start on the surface (the run reports it)
+    h0 = system.static_sinkage()
+    if h0 is None:  # the soil cannot carry the load: start on the surface (the run reports it)
         h0 = 0.0
     x, y, yaw = scenario.start_xy_yaw
     q = vehicle.q_on_ground(system.terrain, sinkage=h0, q=q, xy=(x, y), yaw=yaw)
     return q, np.zeros(system.nv)
 
 
-@numba.njit(cache=True)
+@njit_no_runtime
 def _record_sample(k, t, q, v, slip, slip_angle, sinkage, force, moment, centers, T, Q, V, S, B, H, WR, C):
-    """Sample k of a :class:`Recorder` (T, Q, V, S, B, H, WR, C) <- t, q, v and the wheel state."""
+    """Sample k of a :class:`Recorder` (T, Q, V, S, B, H, WR, C) <- t, q, v and the wheel
+    state (k < len(T)); False, nothing copied, where a shape does not match the recording."""
+    W = S.shape[1]
+    if not (
+        q.shape[0] == Q.shape[1]
+        and v.shape[0] == V.shape[1]
+        and slip.shape[0] == W
+        and slip_angle.shape[0] == W
+        and sinkage.shape[0] == W
+        and force.shape == (W, 3)
+        and moment.shape == (W, 3)
+        and centers.shape == (W, 3)
+    ):
+        return False
     T[k] = t
-    Q[k, :] = q
-    V[k, :] = v
-    S[k, :] = slip
-    B[k, :] = slip_angle
-    H[k, :] = sinkage
-    WR[k, :, :3] = force
-    WR[k, :, 3:] = moment
-    C[k, :, :] = centers
+    for i in range(q.shape[0]):
+        Q[k, i] = q[i]
+    for i in range(v.shape[0]):
+        V[k, i] = v[i]
+    for w in range(W):
+        S[k, w] = slip[w]
+        B[k, w] = slip_angle[w]
+        H[k, w] = sinkage[w]
+        for e in range(3):
+            WR[k, w, e] = force[w, e]
+            WR[k, w, 3 + e] = moment[w, e]
+            C[k, w, e] = centers[w, e]
+    return True
 
 
 class Recorder:
@@ -485,8 +498,11 @@ class Recorder:
         # the wheel state of *this* (q, v): the work arrays hold the last evaluation, which an
         # implicit or multi-stage step made elsewhere (the next step starts from it anyway)
         system.wheel_wrenches(q, v)
-        if type(q) is np.ndarray and type(v) is np.ndarray and type(system) is RoverSystem:
-            _record_sample(  # the copies below in one compiled call
+        if not (
+            type(q) is np.ndarray
+            and type(v) is np.ndarray
+            and type(system) is RoverSystem
+            and _record_sample(  # the copies below in one compiled call
                 k,
                 t,
                 q,
@@ -506,7 +522,7 @@ class Recorder:
                 self.wrench,
                 self.center,
             )
-        else:
+        ):
             self._copy_sample(k, system, t, q, v)
         self.k = k + 1
         if self.snapshots is not None and k % self.snapshot_every == 0:

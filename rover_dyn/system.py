@@ -42,6 +42,7 @@ import numba
 import numpy as np
 import pinocchio as pin
 
+from ._numba_cache import njit_no_runtime
 from .control import Controller, _integrate_error
 from .deformable import Deformable
 from .divergence import BURIED_SINKAGE_RATIO, Monitor, PhysicalLimitError
@@ -139,23 +140,47 @@ def _patch_rows(J, support, P, C, radius, k, gx, gy):
 def _patch_velocity(J, support, P, C, radius, v, ux, uy):
     """(u_x, u_y) of every wheel at velocity v (kinematics of the last evaluation)."""
     nv = J.shape[1]
-    gx = np.empty(nv)
-    gy = np.empty(nv)
+    _patch_velocity_rows(J, support, P, C, radius, v, ux, uy, np.empty(nv), np.empty(nv))
+
+
+@numba.njit(cache=True)
+def _patch_velocity_rows(J, support, P, C, radius, v, ux, uy, gx, gy):
+    """:func:`_patch_velocity` with the work rows gx, gy (nv,) given."""
     for k in range(P.shape[0]):
         _patch_rows(J, support, P, C, radius, k, gx, gy)
         ux[k] = gx @ v
         uy[k] = gy @ v
 
 
-@numba.njit(cache=True)
+@njit_no_runtime
 def _after_step(
-    J, support, P, C, radius, ux, uy, patch, h, stick, spin_idx, bound, integ, err, sat, v, patch_on, update_on, dt
+    J,
+    support,
+    P,
+    C,
+    radius,
+    ux,
+    uy,
+    gx,
+    gy,
+    patch,
+    h,
+    stick,
+    spin_idx,
+    bound,
+    integ,
+    err,
+    sat,
+    v,
+    patch_on,
+    update_on,
+    dt,
 ):
     """The run loop's after-step work in one compiled call (:meth:`RoverSystem.after_step`):
     the cheap checks of ``Monitor.check_step`` (finite v, no wheel beyond its spin bound;
     False, nothing done, when one fails), then :meth:`RoverSystem.advance_patch` where
     ``patch_on`` and the drive integral (``Controller.update``) where ``update_on``: the
-    same kernels on the same arrays."""
+    same kernels on the same arrays (gx, gy: work rows (nv,) of :func:`_patch_velocity_rows`)."""
     for x in v:
         if not np.isfinite(x):
             return False
@@ -163,14 +188,14 @@ def _after_step(
         if abs(v[spin_idx[k]]) > bound[k]:
             return False
     if patch_on:
-        _patch_velocity(J, support, P, C, radius, v, ux, uy)
+        _patch_velocity_rows(J, support, P, C, radius, v, ux, uy, gx, gy)
         _patch_update(patch, ux, uy, h, stick, dt)
     if update_on:
         _integrate_error(integ, err, sat, dt)
     return True
 
 
-@numba.njit(cache=True)
+@njit_no_runtime
 def _same_state(q, v, q0, v0):
     """q == q0 and v == v0 element by element (NaN never equal)."""
     if q.shape[0] != q0.shape[0] or v.shape[0] != v0.shape[0]:
@@ -184,13 +209,15 @@ def _same_state(q, v, q0, v0):
     return True
 
 
-@numba.njit(cache=True)
+@njit_no_runtime
 def _store_state(q, v, q0, v0):
     """q0, v0 <- q, v; True (the memo is valid) when the shapes match."""
     if q.shape[0] != q0.shape[0] or v.shape[0] != v0.shape[0]:
         return False
-    q0[:] = q
-    v0[:] = v
+    for i in range(q.shape[0]):
+        q0[i] = q[i]
+    for i in range(v.shape[0]):
+        v0[i] = v[i]
     return True
 
 
@@ -334,37 +361,47 @@ def _memory_view(first: np.ndarray, rows: int, cols: int) -> np.ndarray:
     return np.frombuffer((ctypes.c_double * (rows * cols)).from_address(addr), dtype=np.float64).reshape(rows, cols)
 
 
+#: Whether this process's Pinocchio build has shown the memory layout _pinocchio_views assumes
+#: in full (a property of its SE3 and Force types, the same for every model and data).
+_LAYOUT = {"confirmed": False}
+
+
 def _pinocchio_views(model, data, fext, wheel_ids, parent_ids):
     """(oMi (njoints, 12), wheel ids, parent ids, fext (njoints, 6)): arrays over the memory
     of ``data.oMi`` (per joint: rotation column-major, translation) and of ``fext`` (per
     joint: linear, angular), for :func:`_wheel_stage_direct`; None when that layout is not
     confirmed (then the Python calls are used). Checked here: the element addresses are
-    evenly spaced as assumed, the views read what Pinocchio writes (forward kinematics at
-    a random configuration) and Pinocchio reads what is written into them."""
+    evenly spaced as assumed (std::vector elements of 96 and 48 bytes, the rotation first,
+    the translation 72 bytes in), the views read what Pinocchio writes (forward kinematics at
+    a random configuration) and Pinocchio reads what is written into them. The layout is a
+    property of the Pinocchio build: the first system of a process checks every joint and
+    the reads and writes (~0.1 ms); later ones their own first and last joints' addresses."""
     nj = model.njoints
-    rot = [data.oMi[j].rotation for j in range(nj)]
-    vec = [fext[j].vector for j in range(nj)]
-    base = [a.__array_interface__["data"][0] for a in rot]
-    fbase = [a.__array_interface__["data"][0] for a in vec]
-    if any(b - base[0] != 96 * j for j, b in enumerate(base)) or any(
-        b - fbase[0] != 48 * j for j, b in enumerate(fbase)
-    ):
+    full = not _LAYOUT["confirmed"]
+    joints = range(nj) if full else sorted({0, nj - 1})
+    rot = {j: data.oMi[j].rotation for j in joints}
+    vec = {j: fext[j].vector for j in joints}
+    base = {j: a.__array_interface__["data"][0] for j, a in rot.items()}
+    fbase = {j: a.__array_interface__["data"][0] for j, a in vec.items()}
+    if any(base[j] - base[0] != 96 * j or fbase[j] - fbase[0] != 48 * j for j in joints):
         return None
-    if any(data.oMi[j].translation.__array_interface__["data"][0] != base[j] + 72 for j in range(nj)):
+    if any(data.oMi[j].translation.__array_interface__["data"][0] != base[j] + 72 for j in joints):
         return None
     oMi, fv = _memory_view(rot[0], nj, 12), _memory_view(vec[0], nj, 6)
-    q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
-    pin.forwardKinematics(model, data, q)
-    written = np.array([np.concatenate((M.rotation.reshape(-1, order="F"), M.translation)) for M in data.oMi])
-    if not np.array_equal(oMi, written):
-        return None
-    saved = fv.copy()
-    probe = np.arange(1.0, 6.0 * nj + 1.0).reshape(nj, 6)
-    fv[:] = probe
-    ok = np.array_equal(np.array([fext[j].vector for j in range(nj)]), probe)
-    fv[:] = saved
-    if not ok:
-        return None
+    if full:
+        q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+        pin.forwardKinematics(model, data, q)
+        written = np.array([np.concatenate((M.rotation.reshape(-1, order="F"), M.translation)) for M in data.oMi])
+        if not np.array_equal(oMi, written):
+            return None
+        saved = fv.copy()
+        probe = np.arange(1.0, 6.0 * nj + 1.0).reshape(nj, 6)
+        fv[:] = probe
+        ok = np.array_equal(np.array([fext[j].vector for j in range(nj)]), probe)
+        fv[:] = saved
+        if not ok:
+            return None
+        _LAYOUT["confirmed"] = True
     return (oMi, np.asarray(wheel_ids, dtype=np.int64), np.asarray(parent_ids, dtype=np.int64), fv)
 
 
@@ -505,6 +542,7 @@ class RoverSystem:
         )
         self.patch, self.stick = w.patch, w.stick
         self._u = (np.zeros(W), np.zeros(W))
+        self._g_rows = (np.zeros(self.nv), np.zeros(self.nv))  # _after_step's work rows
         self.Fc, self.Mc, self.slip, self.slip_angle = w.Fc, w.Mc, w.slip, w.slip_angle
         self.force_world, self.moment_world, self.f_local, self.f_parent = (
             w.force_world,
@@ -536,7 +574,6 @@ class RoverSystem:
         self.refresh_every = None
         self._S_age = 0
         self.jacobian_refreshes = 0
-        self._lower_indices = np.tril_indices(self.nv, -1)
         self._Kq_cache: dict = {}  # _motor_position_jacobian
         self._dQ = (np.zeros((self.nv, self.nv)), np.zeros((self.nv, self.nv)))  # _implicit_linearization's work
         #: (ddq_dq, ddq_dv, Minv) of the ABA derivatives: arrays over data's memory, or None
@@ -574,6 +611,7 @@ class RoverSystem:
         self._w_th = DEFAULT_REUSE.thresholds()
         # wheel_wrenches' memo: the (q, v) of the last evaluation, valid while _memo_ok
         self._memo_q, self._memo_v, self._memo_ok = np.zeros(self.model.nq), np.zeros(self.nv), False
+        self._static_sinkage: tuple | None = None  # static_sinkage's (contact, load, h)
 
     # ---------------- step 1: inputs
     def joint_torques(self, q, v, t):
@@ -695,6 +733,7 @@ class RoverSystem:
         self._memo_ok = False  # the patch moves
         ux, uy = self._u
         c = ctrl if ctrl is not None else _NO_MOTORS
+        gx, gy = self._g_rows
         return _after_step(
             self.J,
             self.support,
@@ -703,6 +742,8 @@ class RoverSystem:
             self.radius,
             ux,
             uy,
+            gx,
+            gy,
             self.patch,
             self.sinkage,
             self.stick,
@@ -732,16 +773,33 @@ class RoverSystem:
         """The vehicle's weight shared equally by its wheels [N] (the URDF model's gravity)."""
         return self.vehicle.mass * float(np.linalg.norm(self.vehicle.model.gravity.linear)) / self.W
 
+    def static_sinkage(self) -> float | None:
+        """Sinkage h [m] at which the contact law carries the mean static wheel load
+        (:func:`~rover_dyn.terramechanics.quasi_static_sinkage`; 0 without soil), None where the
+        law refuses it (the wheel would be buried). Kept for the contact law and load it was
+        found for (simulate asks twice: the start's placement and the soil's capacity)."""
+        if self.contact is None:
+            return 0.0
+        load = self.mean_wheel_load()
+        memo = self._static_sinkage
+        if memo is not None and memo[0] is self.contact and memo[1] == load:
+            return memo[2]
+        from .terramechanics import quasi_static_sinkage
+
+        try:
+            h: float | None = float(quasi_static_sinkage(self.contact, load)[0])
+        except RoverDynError:  # the law refuses: the wheel would be buried
+            h = None
+        self._static_sinkage = (self.contact, load, h)
+        return h
+
     def _soil_capacity_note(self) -> str:
         """A hint when the soil cannot carry the mean static wheel load (then no dt helps)."""
         if self.contact is None:
             return ""
-        from .terramechanics import quasi_static_sinkage
-
         load = self.mean_wheel_load()
-        try:
-            h = float(quasi_static_sinkage(self.contact, load)[0])
-        except RoverDynError:  # the law refuses: the wheel would be buried
+        h = self.static_sinkage()
+        if h is None:
             return f" (the soil cannot carry the mean static wheel load {load:.4g} N at all)"
         if h > BURIED_SINKAGE_RATIO * float(self.radius.min()):
             return (

@@ -47,6 +47,12 @@ class Terrain:
         return {"kind": type(self).__name__}
 
 
+def _shape(x, y) -> tuple:
+    """The broadcast shape of x and y (their own when equal: broadcast_shapes is ~3 us)."""
+    sx, sy = np.shape(x), np.shape(y)
+    return sx if sx == sy else np.broadcast_shapes(sx, sy)
+
+
 @dataclass(frozen=True)
 class Flat(Terrain):
     """Horizontal ground at height z0 [m]."""
@@ -57,12 +63,10 @@ class Flat(Terrain):
         _finite("z0", self.z0, "Flat")
 
     def height(self, x, y):
-        x = np.asarray(x, dtype=float)
-        return np.broadcast_to(self.z0, np.broadcast_shapes(x.shape, np.shape(y))).copy()
+        return np.full(_shape(np.asarray(x, dtype=float), y), self.z0)
 
     def normal(self, x, y):
-        shape = np.broadcast_shapes(np.shape(x), np.shape(y))
-        n = np.zeros(shape + (3,))
+        n = np.zeros(_shape(x, y) + (3,))
         n[..., 2] = 1.0
         return n
 
@@ -103,8 +107,7 @@ class Slope(Terrain):
 
     def normal(self, x, y):
         gx, gy = self.gradient
-        shape = np.broadcast_shapes(np.shape(x), np.shape(y))
-        n = np.empty(shape + (3,))
+        n = np.empty(_shape(x, y) + (3,))
         inv = 1.0 / math.sqrt(1.0 + gx * gx + gy * gy)
         n[..., 0] = -gx * inv
         n[..., 1] = -gy * inv
