@@ -261,7 +261,7 @@ def _split_parts(system, q, v, integrator: str, dt: float) -> dict:
                 system.jacobian_reuse = rule
 
         def kept():  # the step with the kept one: the state set up to continue the last step
-            LU, piv, A_q, v_last, dv, res, counters = system._w_work
+            LU, piv, A_q, v_last, dv, res, counters, _ = system._w_work
             v_last[:] = v
             dv[:] = 0.0
             res[0] = np.inf

@@ -22,6 +22,7 @@ from dataclasses import dataclass, fields
 import numba
 import numpy as np
 
+from ._numba_cache import njit_no_runtime
 from .errors import ParameterError
 from .terramechanics.contact import P_BETAB, gauss_nodes
 from .terramechanics.slip import (
@@ -472,20 +473,28 @@ def _step_solve(LU, piv, singular, A_q, a, v, dt, dv):
     row sees the operations of an elimination that carries the right-hand side along, in
     the same order (the same numbers bit for bit)."""
     n = v.shape[0]
-    b = np.empty(n)
+    v_next = np.empty(n)
+    dq = np.empty(n)
+    _step_solve_into(LU, piv, singular, A_q, a, v, dt, dv, np.empty(n), v_next, dq)
+    return v_next, dq
+
+
+@numba.njit(cache=True)
+def _step_solve_into(LU, piv, singular, A_q, a, v, dt, dv, b, v_next, dq):
+    """:func:`_step_solve` into v_next, dq (n,), with the right-hand side's work array b (n,)
+    (it allocates nothing)."""
+    n = v.shape[0]
     for i in range(n):
         acc = 0.0
         for j in range(n):
             acc += A_q[i, j] * v[j]
         b[i] = dt * (a[i] + dt * acc)
-    v_next = np.empty(n)
-    dq = np.empty(n)
     if singular:
         for i in range(n):
             dv[i] = np.nan
             v_next[i] = np.nan
             dq[i] = np.nan
-        return v_next, dq
+        return
     for c in range(n):  # the swaps of the factorisation, then the eliminations
         p = piv[c]
         if p != c:
@@ -503,7 +512,6 @@ def _step_solve(LU, piv, singular, A_q, a, v, dt, dv):
     for i in range(n):
         v_next[i] = v[i] + dv[i]
         dq[i] = v_next[i] * dt
-    return v_next, dq
 
 
 @numba.njit(cache=True)
@@ -734,14 +742,15 @@ def _stale_reason(wheel, th, v, v_last, dv, a, dt, res):
     return 0
 
 
-@numba.njit(cache=True)
-def _reused_step(wheel, work, th, v, a, dt, pre):
+@njit_no_runtime
+def _reused_step(wheel, work, th, v, a, dt, pre, v_next, dq):
     """One linearly implicit Euler step with the kept linearisation, when the rule allows it
     (:func:`_stale_reason`; ``pre``: the code of a test failed before, or 0; the age test
-    ``th[8]``): returns (0, v⁺, dt v⁺) by :func:`_step_solve`, or (code, empty, empty) when
-    the linearisation must be refreshed first. ``work``: (LU, piv, A_q, v_last, dv, res,
-    counters), counters = [singular, age]; v_last ← v and the age counted on a kept step."""
-    LU, piv, A_q, v_last, dv, res, counters = work
+    ``th[8]``): returns 0, with v_next, dq (n,) ← v⁺, dt v⁺ (:func:`_step_solve_into`), or
+    the code when the linearisation must be refreshed first (v_next, dq untouched).
+    ``work``: (LU, piv, A_q, v_last, dv, res, counters, rhs), counters = [singular, age], rhs
+    the solve's work array; v_last ← v and the age counted on a kept step."""
+    LU, piv, A_q, v_last, dv, res, counters, rhs = work
     code = _stale_reason(wheel, th, v, v_last, dv, a, dt, res)
     if pre == 8 and code == 0:  # in the low-speed zone: kept only while no loaded wheel moves
         ref, VX, VY, OM, H, _, _, radius, _ = wheel
@@ -756,8 +765,9 @@ def _reused_step(wheel, work, th, v, a, dt, pre):
     if code == 0 and counters[1] >= th[8]:
         code = 7
     if code != 0:
-        return code, np.empty(0), np.empty(0)
-    v_next, dq = _step_solve(LU, piv, counters[0], A_q, a, v, dt, dv)
-    v_last[:] = v
+        return code
+    _step_solve_into(LU, piv, counters[0], A_q, a, v, dt, dv, rhs, v_next, dq)
+    for i in range(v.shape[0]):
+        v_last[i] = v[i]
     counters[1] += 1
-    return 0, v_next, dq
+    return 0

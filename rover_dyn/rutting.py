@@ -46,7 +46,7 @@ def _wheel_stage_memory(geometry, terrain, law, wheel_p, q, v, J, kin, wr):
     parent_of = geometry[0]
     active, p, u, wq, v_eps, c_z, v_low = law
     Hs, Hp, P, C, AXLE, VX, VY, OM, VN, H = kin
-    Fc, Mc, S, B, Fw, Mw, f_wheel, f_parent, patch, stick = wr
+    Fc, Mc, S, B, Fw, Mw, f_wheel, f_parent, patch, stick, _ = wr
     code = _stage_kinematics(geometry, terrain, q, v, J, kin)
     if code != 0:
         return code, False

@@ -66,6 +66,7 @@ from .linearize import (
 from .rutting import SoilMemory
 from .terrain import Terrain, from_description, kernel_spec
 from .terramechanics import ContactModel
+from .terramechanics.contact import N_OUT
 from .terramechanics.slip import (
     ADVANCE_FACTOR,
     N_STICK,
@@ -74,7 +75,7 @@ from .terramechanics.slip import (
     V_EPS,
     _patch_update,
     _stick_batch,
-    _wrench_batch,
+    _wrench_batch_into,
 )
 from .vehicle import Vehicle
 
@@ -114,6 +115,7 @@ class WheelWrenches(NamedTuple):
     f_parent: np.ndarray  #: (P, 6) fext of the parent bodies (local frames)
     patch: np.ndarray  #: (W, 2) elastic patch displacement j [m] (a state, see advance_patch)
     stick: np.ndarray  #: (W, N_STICK) static-patch coefficients of the last evaluation
+    scratch: np.ndarray  #: (2, N_OUT) the contact law's scratch (slip._wrench_batch_into)
 
 
 @numba.njit(cache=True)
@@ -291,12 +293,12 @@ def _wheel_stage(geometry, terrain, law, q, v, J, kin, wr):
     parent_of = geometry[0]
     active, p, u, wq, v_eps, c_z, v_low = law
     Hs, Hp, P, C, AXLE, VX, VY, OM, VN, H = kin
-    Fc, Mc, S, B, Fw, Mw, f_wheel, f_parent, patch, stick = wr
+    Fc, Mc, S, B, Fw, Mw, f_wheel, f_parent, patch, stick, scratch = wr
     code = _stage_kinematics(geometry, terrain, q, v, J, kin)
     if code != 0:
         return code, False
     if active:
-        _wrench_batch(p, VX, VY, OM, H, u, wq, v_eps, Fc, Mc, S, B)
+        _wrench_batch_into(p, VX, VY, OM, H, u, wq, v_eps, Fc, Mc, S, B, scratch)
         _stick_batch(p, VX, VY, OM, H, v_eps, patch, Fc, Mc, stick)
     else:
         for k in range(VX.shape[0]):
@@ -339,7 +341,7 @@ def _fext_to_memory(f_wheel, f_parent, wheel_ids, parent_ids, fext):
             fext[parent_ids[i], e] = f_parent[i, e]
 
 
-@numba.njit(cache=True)
+@njit_no_runtime
 def _wheel_stage_direct(geometry, terrain, law, q, v, J, kin, wr, views):
     """:func:`_wheel_stage` reading the wheel placements from and writing the fext into
     Pinocchio's own memory (``views``: :func:`_pinocchio_views`), instead of one Python
@@ -539,6 +541,7 @@ class RoverSystem:
             np.zeros((n_par, 6)),
             np.zeros((W, 2)),
             np.zeros((W, N_STICK)),
+            np.zeros((2, N_OUT)),
         )
         self.patch, self.stick = w.patch, w.stick
         self._u = (np.zeros(W), np.zeros(W))
@@ -584,8 +587,8 @@ class RoverSystem:
         self.refresh_reasons = np.zeros(len(REFRESH_REASONS), dtype=np.int64)
         nv = self.nv
         # the kept linearisation: (LU, piv, A_q, v of the last step, its dv, its residual,
-        # [singular, age]) and the wheel state it was taken at (ref, then the arrays it is
-        # compared with), as the compiled tuples of linearize._reused_step
+        # [singular, age], the solve's work array) and the wheel state it was taken at (ref,
+        # then the arrays it is compared with), as the compiled tuples of linearize._reused_step
         self._w_work = (
             np.zeros((nv, nv)),
             np.zeros(nv, dtype=np.int64),
@@ -594,6 +597,7 @@ class RoverSystem:
             np.zeros(nv),
             np.full(1, np.inf),
             np.zeros(2, dtype=np.int64),
+            np.zeros(nv),
         )
         self._w_wheel = (
             np.zeros((W, 8)),
@@ -879,11 +883,13 @@ class RoverSystem:
             pre = 8
         else:
             pre = 0
-        code, v_next, dq = _reused_step(self._w_wheel, self._w_work, self._w_th, v, a, dt, pre)
+        n = v.shape[0]
+        v_next, dq = np.empty(n), np.empty(n)
+        code = _reused_step(self._w_wheel, self._w_work, self._w_th, v, a, dt, pre, v_next, dq)
         if code == 0:
             return v_next, dq
         _, A_q, A_v = self._linearize_at(q, v, t, a)
-        LU, piv, A_q_kept, v_last, dv, _, counters = self._w_work
+        LU, piv, A_q_kept, v_last, dv, _, counters, _ = self._w_work
         A_q_kept[:] = A_q
         counters[0] = _step_factor(A_q, A_v, dt, LU, piv)
         counters[1] = 1

@@ -261,9 +261,11 @@ def test_low_speed_zone_keeps_a_resting_rover_and_refreshes_a_creeping_one():
             np.zeros(nv),
             np.full(1, np.inf),
             np.array([0, 1], dtype=np.int64),
+            np.zeros(nv),
         )
-        code, v_next, _ = _reused_step(
-            tuple(wheel), work, DEFAULT_REUSE.thresholds(), np.zeros(nv), np.ones(nv), 0.05, 8
+        v_next, dq = np.full(nv, np.nan), np.full(nv, np.nan)
+        code = _reused_step(
+            tuple(wheel), work, DEFAULT_REUSE.thresholds(), np.zeros(nv), np.ones(nv), 0.05, 8, v_next, dq
         )
         assert code == expect, moved
         if expect == 0:

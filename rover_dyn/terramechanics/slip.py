@@ -213,7 +213,12 @@ def _add_wrench(p, d, weight, v_x, v_y, omega, h, v_eps, u, wq, buf, F, M, k):
 
 @numba.njit(cache=True)
 def _wrench_batch(p, v_x, v_y, omega, h, u, wq, v_eps, F, M, S, B):
-    buf = np.empty((2, N_OUT))
+    _wrench_batch_into(p, v_x, v_y, omega, h, u, wq, v_eps, F, M, S, B, np.empty((2, N_OUT)))
+
+
+@numba.njit(cache=True)
+def _wrench_batch_into(p, v_x, v_y, omega, h, u, wq, v_eps, F, M, S, B, buf):
+    """:func:`_wrench_batch` with its scratch ``buf`` (2, N_OUT) given (it allocates nothing)."""
     r = p[P_R]
     for k in range(v_x.shape[0]):
         d, s, beta, w, lat = _slip_state(r, v_x[k], v_y[k], omega[k], v_eps)
