@@ -36,6 +36,7 @@ from __future__ import annotations
 
 import ctypes
 import math
+import threading
 from typing import NamedTuple
 
 import numba
@@ -363,9 +364,10 @@ def _memory_view(first: np.ndarray, rows: int, cols: int) -> np.ndarray:
     return np.frombuffer((ctypes.c_double * (rows * cols)).from_address(addr), dtype=np.float64).reshape(rows, cols)
 
 
-#: Whether this process's Pinocchio build has shown the memory layout _pinocchio_views assumes
-#: in full (a property of its SE3 and Force types, the same for every model and data).
-_LAYOUT = {"confirmed": False}
+#: Whether this process's Pinocchio build has shown in full the memory layout _pinocchio_views
+#: assumes ("views": a property of its SE3 and Force types, the same for every model and data)
+#: and that _aba_views' arrays stay data's own memory through computeABADerivatives ("aba").
+_LAYOUT = {"views": False, "aba": False}
 
 
 def _pinocchio_views(model, data, fext, wheel_ids, parent_ids):
@@ -379,7 +381,7 @@ def _pinocchio_views(model, data, fext, wheel_ids, parent_ids):
     property of the Pinocchio build: the first system of a process checks every joint and
     the reads and writes (~0.1 ms); later ones their own first and last joints' addresses."""
     nj = model.njoints
-    full = not _LAYOUT["confirmed"]
+    full = not _LAYOUT["views"]
     joints = range(nj) if full else sorted({0, nj - 1})
     rot = {j: data.oMi[j].rotation for j in joints}
     vec = {j: fext[j].vector for j in joints}
@@ -403,15 +405,21 @@ def _pinocchio_views(model, data, fext, wheel_ids, parent_ids):
         fv[:] = saved
         if not ok:
             return None
-        _LAYOUT["confirmed"] = True
+        _LAYOUT["views"] = True
     return (oMi, np.asarray(wheel_ids, dtype=np.int64), np.asarray(parent_ids, dtype=np.int64), fv)
 
 
 def _aba_views(model, data):
     """(data.ddq_dq, data.ddq_dv, data.Minv) as arrays kept across calls (each property read
     builds a new array over the same memory, ~0.2 us), or None when a read after
-    ``computeABADerivatives`` does not return the same memory with the same numbers."""
+    ``computeABADerivatives`` does not return the same memory with the same numbers. Like
+    :func:`_pinocchio_views`, the first system of a process runs computeABADerivatives for
+    it; later ones check that a second read returns the same memory."""
     views = (data.ddq_dq, data.ddq_dv, data.Minv)
+    if _LAYOUT["aba"]:
+        fresh = (data.ddq_dq, data.ddq_dv, data.Minv)
+        same = all(a.__array_interface__ == b.__array_interface__ for a, b in zip(views, fresh))
+        return views if same else None
     q = pin.neutral(model)
     z = np.zeros(model.nv)
     fext = pin.StdVec_Force()
@@ -422,6 +430,7 @@ def _aba_views(model, data):
     for a, b in zip(views, fresh):
         if a.__array_interface__ != b.__array_interface__ or not np.array_equal(a, b):
             return None
+    _LAYOUT["aba"] = True
     return views
 
 
@@ -436,6 +445,12 @@ def dissipative_part(B: np.ndarray) -> np.ndarray:
         return B
     lam = np.minimum(lam, 0.0)
     return (V * lam) @ V.T + 0.5 * (B - B.T)
+
+
+#: Per thread: {(id(contact law), load): (contact law, h)} of :meth:`RoverSystem.static_sinkage`,
+#: at most _SINKAGE_CACHE entries (a rollout's contact laws are shared: rollout._contact_model).
+_SINKAGES = threading.local()
+_SINKAGE_CACHE = 32
 
 
 class _NoMotors:
@@ -615,7 +630,6 @@ class RoverSystem:
         self._w_th = DEFAULT_REUSE.thresholds()
         # wheel_wrenches' memo: the (q, v) of the last evaluation, valid while _memo_ok
         self._memo_q, self._memo_v, self._memo_ok = np.zeros(self.model.nq), np.zeros(self.nv), False
-        self._static_sinkage: tuple | None = None  # static_sinkage's (contact, load, h)
 
     # ---------------- step 1: inputs
     def joint_torques(self, q, v, t):
@@ -780,21 +794,29 @@ class RoverSystem:
     def static_sinkage(self) -> float | None:
         """Sinkage h [m] at which the contact law carries the mean static wheel load
         (:func:`~rover_dyn.terramechanics.quasi_static_sinkage`; 0 without soil), None where the
-        law refuses it (the wheel would be buried). Kept for the contact law and load it was
-        found for (simulate asks twice: the start's placement and the soil's capacity)."""
-        if self.contact is None:
+        law refuses it (the wheel would be buried). Kept per thread for the contact law (the
+        object) and load it was found for (:data:`_SINKAGES`; simulate asks twice per run: the
+        start's placement and the soil's capacity, ~0.1 ms a solve)."""
+        contact = self.contact
+        if contact is None:
             return 0.0
         load = self.mean_wheel_load()
-        memo = self._static_sinkage
-        if memo is not None and memo[0] is self.contact and memo[1] == load:
-            return memo[2]
+        cache = getattr(_SINKAGES, "found", None)
+        if cache is None:
+            cache = _SINKAGES.found = {}
+        key = (id(contact), load)
+        hit = cache.get(key)
+        if hit is not None and hit[0] is contact:
+            return hit[1]
         from .terramechanics import quasi_static_sinkage
 
         try:
-            h: float | None = float(quasi_static_sinkage(self.contact, load)[0])
+            h: float | None = float(quasi_static_sinkage(contact, load)[0])
         except RoverDynError:  # the law refuses: the wheel would be buried
             h = None
-        self._static_sinkage = (self.contact, load, h)
+        if len(cache) >= _SINKAGE_CACHE:
+            cache.pop(next(iter(cache)))
+        cache[key] = (contact, h)  # the model kept with its entry: its id is not reused meanwhile
         return h
 
     def _soil_capacity_note(self) -> str:

@@ -146,6 +146,36 @@ def _near(x, rel=(0.0, 1e-13, 1e-9, 1e-6, 0.1)):
     return sorted({x * (1.0 + s * r) for r in rel for s in (-1.0, 1.0)})
 
 
+def test_a_rollout_does_not_depend_on_the_layout_checks_before_it(monkeypatch):
+    """The first system of a process confirms Pinocchio's memory layout in full on its own
+    data (forward kinematics at a random configuration, ABA derivatives at neutral:
+    system._pinocchio_views, system._aba_views); later systems check their addresses only.
+    A later system's rollout equals bit for bit one whose system ran the full checks, and
+    both find the views (implicit at 50 ms, semi-implicit on a slope, the six-wheel rover)."""
+    import rover_dyn.system as system_mod
+
+    scenarios = [
+        Scenario(duration_s=1.0, settle_s=0.2, dt=0.05, integrator="implicit", steer_deg=20.0),
+        Scenario(duration_s=0.3, settle_s=0.05, steer_deg=10.0, terrain="slope:5", tow_load_N=10.0),
+        Scenario(duration_s=1.0, settle_s=0.2, dt=0.05, integrator="implicit", urdf="rocker_bogie6"),
+    ]
+    build_system(scenarios[0])  # the layout confirmed before the systems below
+    later = [simulate(sc) for sc in scenarios]
+    full = []
+    for sc in scenarios:
+        monkeypatch.setitem(system_mod._LAYOUT, "views", False)
+        monkeypatch.setitem(system_mod._LAYOUT, "aba", False)
+        system = build_system(sc)[0]
+        assert system._views is not None and system._aba_views is not None
+        assert system_mod._LAYOUT == {"views": True, "aba": True}
+        monkeypatch.setitem(system_mod._LAYOUT, "views", False)
+        monkeypatch.setitem(system_mod._LAYOUT, "aba", False)
+        full.append(simulate(sc))
+    for a, b in zip(later, full):
+        for name in ("t", "q", "v", "slip", "slip_angle", "sinkage", "wrench", "wheel_center"):
+            assert np.array_equal(getattr(a, name), getattr(b, name)), name
+
+
 def test_compiled_state_check_decides_as_the_python_checks(monkeypatch):
     """Monitor.check_state (a state that passes every check with room to spare passed by one
     compiled call, divergence._clear_state; any other decided by the Python checks) against
