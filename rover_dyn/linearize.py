@@ -25,7 +25,6 @@ import numpy as np
 from .errors import ParameterError
 from .terramechanics.contact import P_BETAB, gauss_nodes
 from .terramechanics.slip import (
-    ADVANCE_FACTOR,
     STICK_CAP,
     STICK_KX,
     STICK_KY,
@@ -60,10 +59,10 @@ _RULES: dict = {}
 
 
 #: Window secants of :func:`_soil_jacobians`: for a wheel creeping near standstill (its largest
-#: speed at least MOVING_FACTOR v_eps and below SLOW_FACTOR v_eps, the rolling-resistance
-#: fade's zone) each velocity column may also be the secant over +-WINDOW_FACTOR v_eps (the
-#: standstill blend's speed scale).
-SLOW_FACTOR = ADVANCE_FACTOR
+#: speed at least MOVING_FACTOR v_eps and below SLOW_FACTOR v_eps, the low-speed zone of
+#: :data:`rover_dyn.system.LOW_SPEED_FACTOR`) each velocity column may also be the secant over
+#: +-WINDOW_FACTOR v_eps (the standstill blend's speed scale).
+SLOW_FACTOR = 20.0
 WINDOW_FACTOR = W_FACTOR
 MOVING_FACTOR = 0.05
 #: The static patch force's fade enters the integrators' soil Jacobians for a wheel whose

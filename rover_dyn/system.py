@@ -66,7 +66,6 @@ from .rutting import SoilMemory
 from .terrain import Terrain, from_description, kernel_spec
 from .terramechanics import ContactModel
 from .terramechanics.slip import (
-    ADVANCE_FACTOR,
     N_STICK,
     STICK_CX,
     STICK_CY,
@@ -82,10 +81,11 @@ VERTICAL_DAMPING = 2500.0
 #: Simulated time between refreshes of the semi-implicit operator S = (I - dt A_v)^-1 [s]
 #: (20 steps at dt = 1 ms; every step at low wheel speed).
 REFRESH_INTERVAL_S = 0.02
-#: A loaded wheel whose centre is slower than LOW_SPEED_FACTOR v_eps along its heading (|v_x|)
-#: is in the contact law's low-speed zone (its rolling-resistance fade, slip.ADVANCE_FACTOR),
-#: where its Jacobian changes fast: the operator S is refreshed every step.
-LOW_SPEED_FACTOR = ADVANCE_FACTOR
+#: A loaded wheel whose centre is slower than LOW_SPEED_FACTOR v_eps along its heading (|v_x|,
+#: 20 mm/s) is in the contact law's low-speed zone (its rolling-resistance fade, slip.ADVANCE_FACTOR,
+#: the standstill blend and the slip kink at v_x = 0), where its Jacobian changes fast: the
+#: operator S is refreshed every step.
+LOW_SPEED_FACTOR = 20.0
 
 
 class ContactLaw(NamedTuple):

@@ -95,7 +95,8 @@ def test_from_the_advance_speed_on_the_law_is_exactly_the_published_one():
     model = ContactModel(soil_preset("GRC-1"), WHEEL)
     h = 0.018
     for vx in (V_ADV, 1.0001 * V_ADV, 0.05, -0.03):
-        omega = 2.0 * vx / WHEEL.radius  # s = 0.5; the standstill blend is exactly 1 here
+        # s = 0.95: r omega = 20 v_x >= 40 mm/s clears the standstill blend (w = 1 - exp(-64))
+        omega = 20.0 * vx / WHEEL.radius
         F, M, S, B = wheel_contact(model, [vx], [0.004], [omega], [h])
         d = 1.0 if vx > 0 else -1.0
         ref = _kernel(model, S[0], B[0], h, 0.004 / abs(omega * WHEEL.radius))

@@ -23,6 +23,7 @@ from rover_dyn.divergence import PHYSICAL_REASONS, PhysicalLimitError
 from rover_dyn.errors import DivergenceError
 from rover_dyn.rollout import Scenario, build_system, initial_state, run, simulate
 from rover_dyn.soil import soil_preset_names
+from rover_dyn.terramechanics import quasi_static_sinkage, wheel_forces_array
 from rover_dyn.vehicle import load_centauro
 
 VEHICLES = ("rover4", "rocker_bogie6", "centauro")
@@ -84,6 +85,20 @@ def _cell(vehicle, soil, terrain, speed, duration=1.0):
         return err
 
 
+def _immobilised(vehicle, soil, tr) -> bool:
+    """True when every wheel, at the load it carries at the end of the run, has a negative
+    single-wheel drawbar pull at every slip in [0, 1] (the contact law of the rollout, beta = 0,
+    quasi-static sinkage): the soil cannot propel it, a bogged rover."""
+    model = build_system(Scenario(urdf=_vehicle(vehicle), soil=soil))[0].contact
+    s = np.linspace(0.0, 1.0, 21)
+    for fz in tr.wrench[-1, :, 2]:
+        w = np.full(s.shape, float(fz))
+        h = quasi_static_sinkage(model, w, s, np.zeros_like(s))
+        if wheel_forces_array(model, s, 0.0, h)[:, 0].max() > 0.0:
+            return False
+    return True
+
+
 def _check_cell(vehicle, soil, terrain, speed):
     out = _cell(vehicle, soil, terrain, speed)
     if isinstance(out, PhysicalLimitError):
@@ -102,6 +117,12 @@ def _check_cell(vehicle, soil, terrain, speed):
         forward = pose[-1, 0] - pose[0, 0]
         if speed == 0.0:
             assert abs(forward) < 0.01, forward
+        elif _immobilised(vehicle, soil, tr):
+            # a bogged rover stays put (slip >= 0.95): with the rolling-resistance fade at
+            # 20 mm/s (terramechanics.slip, before 2026-12-15) rover4 on Apollo_regolith_loose,
+            # where no slip gives a positive drawbar pull, crept 10.7 / 11.1 mm forward in 1 s
+            # at 0.4 / 2 rad/s (rim travel 36 / 180 mm); at 2 mm/s -0.13 mm
+            assert abs(forward) <= 0.05 * rim, (forward, rim)
         else:
             assert 0.0 < forward < 1.25 * rim, (forward, rim)
     return "ok"

@@ -35,6 +35,7 @@ from scipy import optimize
 from ..errors import ParameterError
 from ..terramechanics import ContactModel, quasi_static_sinkage, wheel_forces_array
 from ..terramechanics.contact import OUT_FX, OUT_FY, OUT_T, pack_parameters
+from ..terramechanics.slip import advance_faded
 from . import library as P
 
 #: Residual assigned to a row whose load the model cannot carry (wheel buried), and to
@@ -166,6 +167,9 @@ class Predictor:
             bad = ~np.isfinite(h)
             hh = np.where(bad, 0.5 * wheel.radius, h)
             f = wheel_forces_array(m, s, b, hh, lateral_ratio=lat)
+            # a wheel centre barely advancing meets no rolling resistance, as in the rollouts
+            adv = None if ds.advance_speed is None else ds.advance_speed[sel]
+            f = advance_faded(m, f, b, hh, adv, lateral_ratio=lat)
             idx = pos[sel]
             failed[idx] = bad
             for c in out:

@@ -75,6 +75,11 @@ class Dataset:
         lateral_ratio: (N,) |v_y| / max(r omega, |v_x|) where the velocities are known
             (total-travel data), passed to the contact law as the rollouts do
             (:mod:`rover_dyn.terramechanics.slip`); None: the law takes (1 - s) tan(beta).
+        advance_speed: (N,) |v_x| = V |cos beta| [m/s], the wheel centre's speed along its
+            heading, where the file gives the travel speed V (column ``carriage_speed_m_s``):
+            below a few mm/s the rollouts fade the rolling resistance
+            (:func:`rover_dyn.terramechanics.slip.advance_faded`) and so do the predictions
+            (the CMU wheel at beta = 90°); None: every row advances.
     """
 
     slip: np.ndarray
@@ -90,6 +95,7 @@ class Dataset:
     notes: list = field(default_factory=list)
     source: str = ""
     lateral_ratio: np.ndarray = None
+    advance_speed: np.ndarray = None
 
     @property
     def channels(self) -> tuple[str, ...]:
@@ -205,6 +211,16 @@ def prepare(
         rw = np.where(s_total >= 0.0, 1.0 / np.maximum(1.0 - s_total, 1e-9), 1.0 + s_total)
         denom = np.maximum(np.maximum(rw, np.abs(np.cos(beta))), 1e-12)
         lateral = np.minimum(np.abs(np.sin(beta)) / denom, 1e12)
+    advance = None
+    V = raw.numeric.get("carriage_speed_m_s")
+    if V is not None:
+        bad = ~(np.isfinite(V) & (V >= 0.0))
+        if bad.any():
+            k = int(np.argmax(bad))
+            raise DataError(
+                f"{raw.path}: column 'carriage_speed_m_s', row {raw.row_number(k)}: {V[k]} must be a finite speed >= 0 [m/s]"
+            )
+        advance = np.abs(V * np.cos(beta))
     # groups of equal soil and wheel
     keys, groups = {}, []
     for i in range(n):
@@ -316,6 +332,7 @@ def prepare(
         notes,
         raw.path,
         lateral,
+        advance,
     )
 
 

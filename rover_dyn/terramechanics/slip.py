@@ -100,6 +100,7 @@ from .contact import (
     P_TANPHI,
     ContactModel,
     _one_wheel,
+    wheel_forces_array,
 )
 
 #: Velocity scale of the standstill regularisation [m/s].
@@ -107,8 +108,8 @@ V_EPS = 1e-3
 #: Speed scale of the standstill blend w, in units of v_eps (module docstring).
 W_FACTOR = 5.0
 #: Travel speed below which the rolling resistance fades, in units of v_eps (module
-#: docstring: 20 mm/s, the low-speed zone of :mod:`rover_dyn.system`).
-ADVANCE_FACTOR = 20.0
+#: docstring: 2 mm/s, the speed the CMU wheel data support; 20 mm/s before 2026-12-15).
+ADVANCE_FACTOR = 2.0
 #: Speed scale of the direction blend near standstill, in units of v_eps (:func:`_forward_weight`).
 V_DIR_FACTOR = 2.0
 #: Time constant of the static patch's damper [s]: F_stick = -k (j + T_STICK u). With
@@ -337,6 +338,30 @@ def wheel_contact(model: ContactModel, v_x, v_y, omega, h, v_eps: float = V_EPS,
     F, M, S, B = out
     _wrench_batch(model.params, v_x, v_y, omega, h, model.nodes, model.weights, v_eps, F, M, S, B)
     return F, M, S, B
+
+
+def advance_faded(model: ContactModel, f, beta, h, advance_speed, lateral_ratio=None):
+    """The quasi-static law's forces ``f`` (a (W, 8) :func:`~.contact.wheel_forces_array` of
+    ``model`` at some slip and ``beta``, ``h``, ``lateral_ratio``, 1-D of length W) with the rolling resistance faded as
+    the rollouts fade it (module docstring): F_x -> F_x(s) - g F_x(0), g = 1 -
+    smoothstep(|v_x| / v_adv), v_adv = ADVANCE_FACTOR V_EPS, for a wheel centre moving at
+    ``advance_speed`` = |v_x| [m/s] along its heading (None: advancing, ``f`` unchanged).
+    Single-wheel predictions of measured rows whose speeds are known (the CMU test bed's
+    carriage speed) use it, so a calibrated law is the simulated one. Returns ``f`` (modified
+    in place; rows with g = 0 bit for bit unchanged)."""
+    if advance_speed is None:
+        return f
+    vx = np.abs(np.asarray(advance_speed, dtype=float)).reshape(-1)
+    t = np.minimum(vx / (ADVANCE_FACTOR * V_EPS), 1.0)
+    g = 1.0 - t * t * (3.0 - 2.0 * t)
+    k = np.flatnonzero(g > 0.0)
+    if k.size:
+        b = np.broadcast_to(np.asarray(beta, dtype=float), g.shape)[k]
+        hk = np.broadcast_to(np.asarray(h, dtype=float), g.shape)[k]
+        lat = None if lateral_ratio is None else np.broadcast_to(np.asarray(lateral_ratio, dtype=float), g.shape)[k]
+        f0 = wheel_forces_array(model, np.zeros(k.size), b, hk, lateral_ratio=lat)
+        f[k, OUT_FX] -= g[k] * f0[:, OUT_FX]
+    return f
 
 
 def contact_wrench(model: ContactModel, v_x, v_y, omega, h, v_eps: float = V_EPS):
