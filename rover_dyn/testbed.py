@@ -20,7 +20,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import ParameterError
-from .terramechanics import ContactModel, quasi_static_sinkage, wheel_forces
+from .terramechanics import ContactModel, WheelForces, quasi_static_sinkage, wheel_forces_array
+from .terramechanics.slip import advance_faded
 
 SEED_SLIPS = tuple(round(0.1 * i, 1) for i in range(10))
 SEED_SLIP_ANGLES_DEG = (0.0, 4.0, 8.0, 12.0, 16.0)
@@ -36,12 +37,17 @@ LATERAL_RATIO_CAP = 1e12
 OUTPUT_KEYS = ("sinkage_m", "Fx_N", "Fy_N", "Fy_shear_N", "Fy_bulldozing_N", "Fz_N", "T_Nm", "Mx_Nm", "Mz_Nm")
 
 
-def evaluate(model: ContactModel, slip, slip_angle, load=None, sinkage=None, lateral_ratio=None) -> dict:
+def evaluate(
+    model: ContactModel, slip, slip_angle, load=None, sinkage=None, lateral_ratio=None, advance_speed=None
+) -> dict:
     """Forces of the wheel at slip ``slip`` [-] and slip angle ``slip_angle`` [rad], either at
     the quasi-static sinkage for ``load`` [N] or at the given ``sinkage`` [m]. Scalars and
     1-D arrays broadcast (a 2-D grid is a ParameterError: ravel it first).
     ``lateral_ratio`` = |v_y| / (r omega) where the velocities are known (see
-    :func:`rover_dyn.terramechanics.wheel_forces_array`). A given sinkage must be finite and
+    :func:`rover_dyn.terramechanics.wheel_forces_array`), used for the sinkage and the forces.
+    ``advance_speed`` = |v_x| [m/s] of the wheel centre along its heading where known: below
+    a few mm/s the rolling resistance fades as in the rollouts
+    (:func:`rover_dyn.terramechanics.slip.advance_faded`). A given sinkage must be finite and
     >= 0 (0: the wheel just touches the soil, no contact forces)."""
     if (load is None) == (sinkage is None):
         raise ParameterError(
@@ -49,13 +55,16 @@ def evaluate(model: ContactModel, slip, slip_angle, load=None, sinkage=None, lat
         )
     s, b = np.broadcast_arrays(np.atleast_1d(np.asarray(slip, float)), np.atleast_1d(np.asarray(slip_angle, float)))
     if sinkage is None:
-        h = quasi_static_sinkage(model, np.broadcast_to(np.asarray(load, float), s.shape), s, b)
+        h = quasi_static_sinkage(
+            model, np.broadcast_to(np.asarray(load, float), s.shape), s, b, lateral_ratio=lateral_ratio
+        )
     else:
         h = np.broadcast_to(np.asarray(sinkage, float), s.shape).astype(float)
         if not (np.isfinite(h).all() and (h >= 0).all()):
             bad = h[~(np.isfinite(h) & (h >= 0))][0]
             raise ParameterError("sinkage", float(bad), "finite, >= 0 [m] (0: no contact)", "testbed.evaluate")
-    f = wheel_forces(model, s, b, h, lateral_ratio=lateral_ratio)
+    arr = wheel_forces_array(model, s, b, h, lateral_ratio=lateral_ratio)
+    f = WheelForces.from_array(advance_faded(model, arr, b, h, advance_speed, lateral_ratio=lateral_ratio))
     return {
         "sinkage_m": h,
         "Fx_N": f.Fx,
@@ -115,7 +124,9 @@ def compare_measured(model: ContactModel, data) -> dict:
     """Model vs measurement at every measured row. Returns per channel the model values,
     the measured ones and RMSE / bias [N or m]."""
     s, lat = model_slip_for_data(data)
-    pred = evaluate(model, s, data.slip_angle, load=data.load, lateral_ratio=lat)
+    V = data.numeric.get("carriage_speed_m_s")
+    adv = None if V is None else np.abs(V * np.cos(data.slip_angle))
+    pred = evaluate(model, s, data.slip_angle, load=data.load, lateral_ratio=lat, advance_speed=adv)
     out = {"slip_model": s, "pred": pred, "channels": {}}
     for ch, meas in data.channels.items():
         if ch not in pred:

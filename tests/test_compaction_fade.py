@@ -13,8 +13,8 @@ import pytest
 from scipy.integrate import quad
 
 from rover_dyn.soil import WheelParameters, soil_preset
-from rover_dyn.terramechanics.contact import N_OUT, OUT_FX, ContactModel, _one_wheel, wheel_forces
-from rover_dyn.terramechanics.slip import ADVANCE_FACTOR, V_EPS, _unadvanced_share, wheel_contact
+from rover_dyn.terramechanics.contact import N_OUT, OUT_FX, ContactModel, _one_wheel, wheel_forces, wheel_forces_array
+from rover_dyn.terramechanics.slip import ADVANCE_FACTOR, V_EPS, _unadvanced_share, advance_faded, wheel_contact
 
 WHEEL = WheelParameters(radius=0.09, width=0.06)
 V_ADV = ADVANCE_FACTOR * V_EPS
@@ -116,3 +116,74 @@ def test_wrench_is_continuous_through_the_fade():
         for c in range(3):
             jump = np.abs(np.diff(F[:, c]))
             assert jump.max() < 1.5 * free / V_ADV * dv + 5000.0 * dv, (omega, c, jump.max())
+
+
+@pytest.mark.parametrize("vx", [0.0, 0.4e-3, 1.3e-3, 1.9e-3, 2.5e-3])
+def test_single_wheel_predictions_fade_as_the_rollouts_do(vx):
+    """slip.advance_faded on the quasi-static law's forces at a centre speed v_x is the
+    rollouts' F_x at that speed (rim speed 60 mm/s, so the standstill blend is exactly 1;
+    sliding sideways at 10 mm/s, the lateral ratio from the velocities), to rounding; F_y,
+    F_z and T unchanged. (With r omega and v_x of opposite signs the rollouts blend the two
+    frames of travel, which a measured row's (s, beta) does not carry.)"""
+    model = ContactModel(soil_preset("cmu-sand"), WHEEL)
+    h, vy, rw = 0.03, 0.01, 0.06
+    F, M, S, B = wheel_contact(model, [vx], [vy], [rw / WHEEL.radius], [h])
+    lat = abs(vy) / max(rw, abs(vx))
+    f = wheel_forces_array(model, S[:1], B[:1], [h], lateral_ratio=[lat])
+    plain = f.copy()
+    advance_faded(model, f, B[:1], [h], [vx], lateral_ratio=[lat])
+    assert F[0, 0] == pytest.approx(f[0, OUT_FX], rel=1e-12, abs=1e-12)
+    assert np.array_equal(f[:, 1:], plain[:, 1:])
+    if abs(vx) >= V_ADV:
+        assert f[0, OUT_FX] == plain[0, OUT_FX]  # advancing: the published law bit for bit
+    else:
+        assert f[0, OUT_FX] != plain[0, OUT_FX]  # the zero-slip pull is (partly) out
+
+
+def test_datasets_carry_the_advance_speed_and_refuse_a_bad_one(tmp_path, shared_data):
+    """CMU rows: |v_x| = V |cos beta| from carriage_speed_m_s (0 at beta = 90°); a NaN or
+    negative carriage speed names the column and the row."""
+    from rover_dyn.discrepancy.data import prepare
+    from rover_dyn.errors import DataError
+    from rover_dyn.wheel_data import load_wheel_data
+
+    path = shared_data / "cmu_3dterra_smooth.csv"
+    raw = load_wheel_data(path)
+    ds = prepare(raw, soil="cmu-sand", wheel_radius=0.058, wheel_width=0.05, slip_definition="total-travel")
+    V = raw.numeric["carriage_speed_m_s"]
+    assert np.allclose(ds.advance_speed, V * np.abs(np.cos(raw.slip_angle)), rtol=0, atol=1e-15)
+    side = np.abs(np.degrees(raw.slip_angle)) > 89.0
+    assert side.any() and np.all(ds.advance_speed[side] < 0.01 * V[side])
+    lines = path.read_text().splitlines()
+    head = lines[0].split(",")
+    col = head.index("carriage_speed_m_s")
+    for bad in ("nan", "-0.01"):
+        rows = [lines[0]] + lines[1:4]
+        cells = rows[2].split(",")
+        cells[col] = bad
+        rows[2] = ",".join(cells)
+        p = tmp_path / f"bad_{bad}.csv"
+        p.write_text("\n".join(rows) + "\n")
+        with pytest.raises(DataError, match="carriage_speed_m_s.*row 2"):
+            prepare(load_wheel_data(p), soil="cmu-sand", wheel_radius=0.058, wheel_width=0.05)
+
+
+def test_cmu_predictions_change_only_where_the_wheel_does_not_advance(shared_data):
+    """The calibration's predictions of the CMU smooth rows (catalogue soil): the rows at
+    beta = 90° (v_x = 0) lose the rolling resistance, every other row (v_x >= 2.6 mm/s) is the
+    published law bit for bit."""
+    from rover_dyn.discrepancy.calibrate import ModelSpec, Predictor
+    from rover_dyn.discrepancy.data import prepare
+    from rover_dyn.wheel_data import load_wheel_data
+
+    raw = load_wheel_data(shared_data / "cmu_3dterra_smooth.csv")
+    ds = prepare(raw, soil="cmu-sand", wheel_radius=0.058, wheel_width=0.05, slip_definition="total-travel")
+    spec = ModelSpec(effects=frozenset(), params=())
+    faded, _ = Predictor(ds).predict(spec, np.zeros(0))
+    ds.advance_speed = None
+    plain, _ = Predictor(ds).predict(spec, np.zeros(0))
+    side = np.abs(np.degrees(ds.beta)) > 89.0
+    assert np.array_equal(faded["Fx_N"][~side], plain["Fx_N"][~side])
+    assert np.all(faded["Fx_N"][side] > plain["Fx_N"][side])
+    for c in ("Fy_N", "sinkage_m"):
+        assert np.array_equal(faded[c], plain[c])

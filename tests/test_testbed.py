@@ -9,8 +9,8 @@ import pytest
 from rover_dyn.cli import main
 from rover_dyn.errors import ParameterError
 from rover_dyn.fileio import MANIFEST
-from rover_dyn.soil import soil_preset, wheel_preset
-from rover_dyn.terramechanics import ContactModel
+from rover_dyn.soil import WheelParameters, soil_preset, wheel_preset
+from rover_dyn.terramechanics import ContactModel, quasi_static_sinkage
 from rover_dyn.testbed import compare_measured, evaluate, sweep
 from rover_dyn.wheel_data import load_wheel_data
 
@@ -214,3 +214,19 @@ def test_slip_angles_out_of_range_are_named_in_degrees(tmp_path, capsys):
         assert "slip-angle" in err and "[deg]" in err and "rad" not in err, err
     assert not (tmp_path / "o").exists()
     assert main(["wheel", "--slip", "0.2", "--slip-angle-deg", "90", "--json"]) == 0
+
+
+def test_evaluate_takes_the_lateral_ratio_for_the_sinkage_too():
+    """Where the velocities are known (lateral_ratio), the quasi-static sinkage is found with
+    them, as the calibration's predictions find it: the forces and the sinkage of one state.
+    (The sinkage ignored it before: with resultant_shear on, 15.44 mm at |v_y|/(r omega) = 1
+    was reported as 15.48 mm, the sinkage of (1 - s) tan(beta) = 0.)"""
+    soil = soil_preset("cmu-sand").replace(resultant_shear=0.7, side_entry=0.5)
+    model = ContactModel(soil, WheelParameters(radius=0.058, width=0.05))
+    for lat in (0.1, 1.0, 10.0):
+        got = evaluate(model, 1.0, 1.4, load=19.5, lateral_ratio=lat)["sinkage_m"][0]
+        ref = quasi_static_sinkage(
+            model, np.array([19.5]), np.array([1.0]), np.array([1.4]), lateral_ratio=np.array([lat])
+        )[0]
+        assert got == ref
+        assert abs(got - quasi_static_sinkage(model, np.array([19.5]), np.array([1.0]), np.array([1.4]))[0]) > 1e-6
