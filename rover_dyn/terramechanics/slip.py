@@ -70,18 +70,19 @@ Choices (documented regularisations):
   centre at rest meets no rolling resistance, and F_z, F_y, the torque and the moments are
   the law's. The speed is measured: the CMU smooth wheel (travel speed 10 mm/s) meets the
   full rolling resistance at beta = 75° (v_x = 2.6 mm/s; F_x 2.6 N at r omega = 99 mm/s) and
-  none sliding sideways (beta = 90°, v_x = 0: F_x 20.8 N at 94 mm/s, the same rim's thrust).
+  none sliding sideways (beta = 90°, v_x = 0: F_x 20.8 N at r omega = 94 mm/s).
   Calibrated with the fade (:func:`advance_faded`, leave one slip angle out, the fidelity
   bench's fitted row) the held-out F_x RMSE is 5.48 N at v_adv = 2 mm/s, 6.43 N without the
   fade and 8.04 N at the 20 mm/s used before 2026-12-15, which took half of the rolling
   resistance off every wheel at 10 mm/s and let a bogged rover (no slip with a positive
   drawbar pull) creep forward on the fade (rover4 on Apollo_regolith_loose: 11 mm in 1 s;
   now -0.1 mm). The rollouts' low-speed zone (operator refresh, soil Jacobian windows)
-  stays at 20 mm/s (:data:`rover_dyn.system.LOW_SPEED_FACTOR`). Taking out the compaction term alone left the rolling shear at the faded slip
-  s ~ 0 pushing along a creep (rovers at rest on 10° slopes crept at mm/s); the difference
-  F_x(s) - F_x(0) vanishes with the slip, so near standstill the law resists the creep. The
-  rollouts refresh their semi-implicit operator every step while a loaded wheel's |v_x| is
-  below v_adv (:func:`rover_dyn.kinematics._low_speed`).
+  stays at 20 mm/s (:data:`rover_dyn.system.LOW_SPEED_FACTOR`). Taking out the compaction
+  term alone left the rolling shear at the faded slip s ~ 0 pushing along a creep (rovers
+  at rest on 10° slopes crept at mm/s); the difference F_x(s) - F_x(0) vanishes with the
+  slip, so near standstill the law resists the creep. The rollouts refresh their
+  semi-implicit operator every step while a loaded wheel's |v_x| is below 20 mm/s
+  (:func:`rover_dyn.kinematics._low_speed`).
 * h <= 0: no contact, zero wrench.
 """
 
