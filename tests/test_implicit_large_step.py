@@ -50,17 +50,33 @@ def _planar_gap(scenario, dt, ref_dt=1e-3):
     return float(np.hypot(*(end[:2] - ref[:2]))), abs(float(end[2] - ref[2]))
 
 
+def _braking(scenario, t_brake):
+    """(distance covered from t_brake to the end [m], end heading [rad])."""
+    tr = simulate(scenario.replace(record_dt=0.01))
+    pose = tr.base_pose_planar()
+    i = int(np.argmin(np.abs(tr.t - (tr.t[0] + t_brake))))
+    return float(np.hypot(*(pose[-1, :2] - pose[i, :2]))), float(pose[-1, 2])
+
+
 def test_implicit_brakes_to_rest_against_a_tow_load_at_10ms():
     """The wheels commanded from 1 rad/s to 0 in 10 ms with a 39.5 N tow holding the rover
     against them: the wheels spun against their travel and the slip velocity chattered
     between +30 and −40 mm/s until the monitor stopped the run at t = 1.34 s (the chords to
     zero velocity keep the slip's sign there: linearize._soil_jacobians' slip chords). Now
-    it ends within 1 mm and 0.5° of the semi-implicit step at 1 ms (measured 0.28 mm)."""
+    the braking (from the command at 1.2 s to rest) covers within 1 mm of the semi-implicit
+    step at 1 ms, heading within 0.5° (measured 0.44 mm; 0.56 mm with the rolling resistance
+    faded over 20 mm/s, before 2026-12-15). The end pose itself also carries the 10 ms step's
+    error in the wheels' spin-up from 0 to 1 rad/s at 0.4 s, which this test is not about:
+    0.28 mm when it was written, 0.68 mm before the fade narrowed to 2 mm/s, 1.13 mm after
+    (against 0.25 ms: 1.5 and 1.8 mm)."""
     from rover_dyn.control import Profile
 
     wheel = Profile(([0, 0.4, 0.41, 1.2, 1.21, 2], [0, 0, 1, 1, 0, 0]))
     base = Scenario(soil="Ding2011_planetary_simulant", wheel_speed_rad_s=wheel, tow_load_N=39.5, duration_s=2.0)
-    gap, dyaw = _planar_gap(base, 0.01)
+    d_imp, yaw_imp = _braking(base.replace(dt=0.01, integrator="implicit"), 1.2)
+    d_ref, yaw_ref = _braking(base.replace(dt=1e-3, integrator="semi_implicit"), 1.2)
+    assert d_imp > 1e-3  # it does brake from ~49 mm/s: a few mm
+    gap, dyaw = abs(d_imp - d_ref), abs(yaw_imp - yaw_ref)
     assert gap < 1e-3 and dyaw < math.radians(0.5), (gap, dyaw)
 
 
