@@ -51,13 +51,16 @@ How (the choices, named):
   ``stages``, a system whose compiled arguments have another type than the others' (its own
   group, one call per group), the stability estimates, the implicit method's step after its
   acceleration (its kept or renewed linearisation).
-* **Where the time goes** (``rover-dyn bench batch``, N = 64, per rover-step, Intel Xeon):
-  the wheel stage's compiled arithmetic ~10-14 µs (more than alone: 64 rovers' work
-  arrays and Pinocchio data do not stay in cache between their turns), the refreshes of
-  the velocity operator ~9-10 µs (every step while settling, then every 20 ms: the soil
-  Jacobians ~32 µs, ``eigh`` ~20 µs, the rest ~24 µs a refresh), ABA ~4 µs, the recorder
-  ~3 µs, the glue of the rounds ~10 µs. Each of these is the rover's own arithmetic, made
-  once as alone: the batch removes Python dispatch, not arithmetic.
+* **Where the time goes** (N = 64, the bench's manoeuvre, pinned, process CPU per
+  rover-step, measured 2026-12-15 by timing each call): of ~27-30 µs, the torques and
+  wheel stage (:func:`_fast_stage`) 7.3-7.6 µs, the operator refreshes 7.1-7.4 µs (every
+  step while settling, then every 20 ms: soil Jacobians 3.0, ``eigh`` 1.8, the operator
+  0.8, ``computeMinverse`` 0.5, the rest NumPy stacking), ABA 4.3, :func:`_after_step` 1.7,
+  ``computeJointJacobians`` 1.1, ``pin.integrate`` 0.8, the Recorder's wheel evaluation and
+  sample 1.3, the rounds' Python ~3-5 µs. Alone (``simulate``, ~33 µs): the wheel stage
+  8.4, ``velocity_operator`` 11.2, ABA 3.8, ``after_step`` 2.2. The compiled and Pinocchio
+  arithmetic made as alone is ~23 µs of the batch's rover-step: bit for bit, its ceiling
+  is ~33 / 23 ≈ 1.4x, not 3x. The batch removes Python dispatch, not arithmetic.
 
 Refused: scenarios of different vehicles (URDF, roles, wheel dimensions) or time steps
 (:class:`~rover_dyn.errors.ParameterError`).
@@ -728,20 +731,24 @@ class _Scheduler:
                 good = [good[n] for n in done]
                 if not good:
                     return
-        nv = V.shape[1]
-        Ss = np.empty((len(good), nv, nv)).transpose(0, 2, 1)  # each S in its own (Fortran) layout
-        np.take(stack, [todo[m] for m in good], axis=0, out=Ss)
+        rows = [todo[m] for m in good]
+        if rows == list(range(stack.shape[0])):  # every rover of the group, in slot order: its stack
+            Ss = stack
+        else:
+            nv = V.shape[1]
+            Ss = np.empty((len(good), nv, nv)).transpose(0, 2, 1)  # each S in its own (Fortran) layout
+            np.take(stack, rows, axis=0, out=Ss)
         Vn = V + np.matmul(Ss, A[:, :, None])[:, :, 0]  # v + S (dt a): per rover the BLAS call of S @ x
         DQ = Vn * dt
         integrate = pin.integrate
         qs = []
         idx, patch, update = [], [], []
-        for n, m in enumerate(good):
+        for m, dq in zip(good, DQ):
             b = blocks[m]
             slot = b.slot
             idx.append(slot.index)
             try:
-                qs.append(integrate(slot.model, b.q, DQ[n]))
+                qs.append(integrate(slot.model, b.q, dq))
             except Exception as exc:  # noqa: BLE001
                 out[ms[m]] = exc
                 qs.append(None)
@@ -763,16 +770,15 @@ class _Scheduler:
             dt,
             ok,
         )
-        for n, m in enumerate(good):
-            q_next = qs[n]
+        for n, (m, q_next, passed, v_next) in enumerate(zip(good, qs, ok.tolist(), Vn)):
             if q_next is None:
                 continue
-            b = blocks[m]
-            v_next = Vn[n]
-            if not ok[n]:
+            if not passed:
+                b = blocks[m]
                 self._after_step_alone(b.slot.system, b.monitor, q_next, v_next, b.dt, ms[m], out)
                 continue
             if not patch[n]:
+                b = blocks[m]
                 b.slot.system.advance_patch(v_next, b.dt)
             out[ms[m]] = (q_next, v_next)
 
