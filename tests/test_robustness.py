@@ -488,3 +488,37 @@ def test_semi_implicit_brakes_to_rest_with_the_steering_opposite(dt):
     end = simulate(base.replace(dt=dt)).base_pose_planar()[-1]
     ref = simulate(base.replace(dt=1e-3)).base_pose_planar()[-1]
     assert np.hypot(*(end[:2] - ref[:2])) < 0.01 and abs(end[2] - ref[2]) < math.radians(0.5), (end, ref)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="known defect (2026-12-15): a braked rover creeps ~1 cm forward over seconds after its wheels lock "
+    "(suspect: the static patch's stored displacement, terramechanics.slip)",
+)
+def test_a_braked_rover_stops_where_its_wheels_lock():
+    """rover4 driving at 1 rad/s on Ding2011_planetary_simulant, wheels commanded to 0 at 1.2 s
+    (semi-implicit 1 ms): with the wheels locked the soil resists any slide (a locked wheel's
+    skid resistance is ~W tan phi), so the rover should stop within 2 mm of where the wheels
+    stopped turning (t = 1.3 s). Measured: it creeps on at 1-3 mm/s with F_x ~ 0 and comes
+    to rest ~12 mm further, 6-7 s later; the same with a 39.5 N tow pulling it back (10 mm
+    forward against the tow). Not yet diagnosed; the suspect: the static patch's displacement
+    j, integrated while the wheel drives at positive slip, sits at its cap (K ~ 1 cm) when the
+    wheels lock, and unloads along the same soft spring (k = F_cap / K) instead of the stiff
+    unloading of a plastically sheared soil, which the standstill blend weights in below
+    ~10 mm/s."""
+    from rover_dyn.control import Profile
+
+    wheel = Profile(([0, 0.4, 0.41, 1.2, 1.21, 8], [0, 0, 1, 1, 0, 0]))
+    sc = Scenario(
+        soil="Ding2011_planetary_simulant",
+        wheel_speed_rad_s=wheel,
+        duration_s=8.0,
+        record_dt=0.1,
+        dt=1e-3,
+        integrator="semi_implicit",
+    )
+    tr = simulate(sc)
+    pose = tr.base_pose_planar()
+    i = int(np.argmin(np.abs(tr.t - (tr.t[0] + 1.3))))
+    assert np.all(np.abs(tr.v[i:, 6:]) < 0.05)  # the wheels are locked from there on
+    assert abs(pose[-1, 0] - pose[i, 0]) < 2e-3, pose[-1, 0] - pose[i, 0]
