@@ -493,7 +493,7 @@ def test_semi_implicit_brakes_to_rest_with_the_steering_opposite(dt):
 @pytest.mark.xfail(
     strict=True,
     reason="known defect (2026-12-15): a braked rover creeps ~1 cm forward over seconds after its wheels lock "
-    "(suspect: the static patch's stored displacement, terramechanics.slip)",
+    "(the static patch gives back the displacement it stored while driving, terramechanics.slip)",
 )
 def test_a_braked_rover_stops_where_its_wheels_lock():
     """rover4 driving at 1 rad/s on Ding2011_planetary_simulant, wheels commanded to 0 at 1.2 s
@@ -501,11 +501,12 @@ def test_a_braked_rover_stops_where_its_wheels_lock():
     skid resistance is ~W tan phi), so the rover should stop within 2 mm of where the wheels
     stopped turning (t = 1.3 s). Measured: it creeps on at 1-3 mm/s with F_x ~ 0 and comes
     to rest ~12 mm further, 6-7 s later; the same with a 39.5 N tow pulling it back (10 mm
-    forward against the tow). Not yet diagnosed; the suspect: the static patch's displacement
-    j, integrated while the wheel drives at positive slip, sits at its cap (K ~ 1 cm) when the
-    wheels lock, and unloads along the same soft spring (k = F_cap / K) instead of the stiff
-    unloading of a plastically sheared soil, which the standstill blend weights in below
-    ~10 mm/s."""
+    forward against the tow). The cause, measured: the static patch's displacement j,
+    integrated while the wheel drives at positive slip, sits at its cap K = 11 mm when the
+    wheels lock (j_x = -11.0 mm on every wheel at 1.2 s) and unloads along the same soft
+    spring (k = F_cap / K) as the rover creeps (-10.7 / -8.4 / -5.2 / -0.6 mm at 1.3 / 2 / 3 /
+    5 s): the creep is the stored displacement given back, where a plastically sheared soil
+    unloads stiffly. The standstill blend weights the patch in below ~10 mm/s."""
     from rover_dyn.control import Profile
 
     wheel = Profile(([0, 0.4, 0.41, 1.2, 1.21, 8], [0, 0, 1, 1, 0, 0]))
