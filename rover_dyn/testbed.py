@@ -124,9 +124,7 @@ def compare_measured(model: ContactModel, data) -> dict:
     """Model vs measurement at every measured row. Returns per channel the model values,
     the measured ones and RMSE / bias [N or m]."""
     s, lat = model_slip_for_data(data)
-    V = data.numeric.get("carriage_speed_m_s")
-    adv = None if V is None else np.abs(V * np.cos(data.slip_angle))
-    pred = evaluate(model, s, data.slip_angle, load=data.load, lateral_ratio=lat, advance_speed=adv)
+    pred = evaluate(model, s, data.slip_angle, load=data.load, lateral_ratio=lat, advance_speed=data.advance_speed())
     out = {"slip_model": s, "pred": pred, "channels": {}}
     for ch, meas in data.channels.items():
         if ch not in pred:

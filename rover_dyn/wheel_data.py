@@ -66,6 +66,13 @@ class WheelData:
         :meth:`subset` keep the file's numbering, so an error names the row the user sees)."""
         return int(self.file_row[i]) if self.file_row is not None else i + 1
 
+    def advance_speed(self) -> np.ndarray | None:
+        """|v_x| = V |cos(slip_angle)| [m/s] per row, the wheel centre's speed along its heading,
+        where the file gives the travel speed V (column ``carriage_speed_m_s``); None where it
+        does not (:func:`rover_dyn.terramechanics.slip.advance_faded` takes it)."""
+        V = self.numeric.get("carriage_speed_m_s")
+        return None if V is None else np.abs(V * np.cos(self.slip_angle))
+
     def subset(self, mask) -> WheelData:
         mask = np.asarray(mask)
         idx = np.flatnonzero(mask) if mask.dtype == bool else mask

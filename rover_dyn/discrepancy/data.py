@@ -211,7 +211,6 @@ def prepare(
         rw = np.where(s_total >= 0.0, 1.0 / np.maximum(1.0 - s_total, 1e-9), 1.0 + s_total)
         denom = np.maximum(np.maximum(rw, np.abs(np.cos(beta))), 1e-12)
         lateral = np.minimum(np.abs(np.sin(beta)) / denom, 1e12)
-    advance = None
     V = raw.numeric.get("carriage_speed_m_s")
     if V is not None:
         bad = ~(np.isfinite(V) & (V >= 0.0))
@@ -220,7 +219,7 @@ def prepare(
             raise DataError(
                 f"{raw.path}: column 'carriage_speed_m_s', row {raw.row_number(k)}: {V[k]} must be a finite speed >= 0 [m/s]"
             )
-        advance = np.abs(V * np.cos(beta))
+    advance = raw.advance_speed()
     # groups of equal soil and wheel
     keys, groups = {}, []
     for i in range(n):

@@ -366,9 +366,8 @@ def advance_faded(model: ContactModel, f, beta, h, advance_speed, lateral_ratio=
     in place; rows with g = 0 bit for bit unchanged)."""
     if advance_speed is None:
         return f
-    vx = np.abs(np.asarray(advance_speed, dtype=float)).reshape(-1)
-    t = np.minimum(vx / (ADVANCE_FACTOR * V_EPS), 1.0)
-    g = 1.0 - t * t * (3.0 - 2.0 * t)
+    v_adv = ADVANCE_FACTOR * V_EPS
+    g = np.array([_unadvanced_share(x, v_adv) for x in np.asarray(advance_speed, dtype=float).reshape(-1)])
     k = np.flatnonzero(g > 0.0)
     if k.size:
         b = np.broadcast_to(np.asarray(beta, dtype=float), g.shape)[k]
